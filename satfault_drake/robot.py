@@ -1,0 +1,315 @@
+"""The robot layer: the arm's kinematics and dynamics, and the regressor, computed once here.
+
+Every block that needs kinematics or the regressor calls this module; none copies its math.
+
+* Kinematics are plant-backed: the end-effector position X = h(q), its Jacobian J(q) and
+  J̇(q, q̇)b come from a MultibodyPlant parsed from the same URDF as the simulated plant (the
+  controller's own model, as Drake's InverseDynamicsController keeps one).
+* J̇(q, q̇)b for any b follows from Drake's bias acceleration β(v) = J̇(q, v)v by polarization,
+  J̇(q, a)b = ¼[β(a + b) − β(a − b)], since J̇(q, a)b = ∂²h/∂q²[a, b] is symmetric in (a, b).
+* The regressor Y(q, q̇, q̇r, q̈r) satisfies M(q)q̈r + C(q, q̇)q̇r + G(q) = YΘ (Property 2),
+  with C the Christoffel-symbol matrix, for which Ṁ − 2C is skew (Property 1).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
+
+from satfault_drake.scenario import MODELS_DIR, PACKAGE_PREFIX, RobotConfig, ScenarioError
+
+
+def urdf_path(urdf: str) -> Path:
+    """The file behind a scenario's URDF entry (a package URL of this package or a path)."""
+    if urdf.startswith(PACKAGE_PREFIX):
+        return MODELS_DIR.parent / urdf[len(PACKAGE_PREFIX) :]
+    return Path(urdf)
+
+
+def add_robot(plant: MultibodyPlant, config: RobotConfig) -> None:
+    """Parses the scenario's URDF into ``plant`` (the URDF itself welds its base to the world)."""
+    path = urdf_path(config.urdf)
+    if not path.is_file():
+        raise ScenarioError(f"robot.urdf: {config.urdf!r} is not allowed; no such file")
+    parser = Parser(plant)
+    parser.package_map().Add("satfault_drake", str(MODELS_DIR.parent))
+    try:
+        parser.AddModels(str(path))
+    except Exception as e:
+        raise ScenarioError(
+            f"robot.urdf: {config.urdf!r} does not load ({str(e).splitlines()[0]})"
+        ) from None
+
+
+class Regressor:
+    """Y(q, q̇, q̇r, q̈r) ∈ R^{n×w} with M q̈r + C(q, q̇) q̇r + G = YΘ, and the true Θ."""
+
+    w: int
+    theta_true: np.ndarray
+
+    def __call__(
+        self, q: np.ndarray, v: np.ndarray, qr_dot: np.ndarray, qr_ddot: np.ndarray
+    ) -> np.ndarray:
+        raise NotImplementedError
+
+
+class TwoLinkRegressor(Regressor):
+    """The hand-derived regressor of the paper's two-link vertical arm (NOTES.md section 2).
+
+    Θ = [I1 + m1 lc1² + m2 l1², I2 + m2 lc2², m2 l1 lc2, m1 lc1 + m2 l1], link length l1 and g
+    known. With c2 = cos q2, s2 = sin q2, c1 = cos q1, c12 = cos(q1 + q2), a = q̈r, b = q̇r:
+
+        M = [[Θ1 + Θ2 + 2Θ3 c2, Θ2 + Θ3 c2], [Θ2 + Θ3 c2, Θ2]]
+        C = Θ3 s2 [[−q̇2, −(q̇1 + q̇2)], [q̇1, 0]]        (Christoffel form)
+        G = [Θ4 g c1 + Θ3 (g/l1) c12, Θ3 (g/l1) c12]
+    """
+
+    w = 4
+
+    def __init__(self, plant: MultibodyPlant) -> None:
+        if plant.num_positions() != 2 or plant.num_velocities() != 2:
+            raise ScenarioError(
+                "robot.regressor: 'analytic' is not allowed; it is the two-link arm's and this "
+                f"URDF has {plant.num_positions()} joints"
+            )
+        bodies = _moving_bodies(plant)
+        joint2 = _moving_joints(plant)[1]
+        self.l1 = float(
+            np.linalg.norm(joint2.frame_on_parent().GetFixedPoseInBodyFrame().translation())
+        )
+        self.g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+        params = []
+        for body in bodies:
+            inertia = body.default_spatial_inertia()
+            com = inertia.get_com()
+            about_com = inertia.Shift(com).CalcRotationalInertia().CopyToFullMatrix3()
+            params.append((inertia.get_mass(), float(np.linalg.norm(com)), about_com[1, 1]))
+        (m1, lc1, I1), (m2, lc2, I2) = params
+        l1 = self.l1
+        self.theta_true = np.array(
+            [I1 + m1 * lc1**2 + m2 * l1**2, I2 + m2 * lc2**2, m2 * l1 * lc2, m1 * lc1 + m2 * l1]
+        )
+        self._g_over_l1 = self.g / l1
+
+    def __call__(
+        self, q: np.ndarray, v: np.ndarray, qr_dot: np.ndarray, qr_ddot: np.ndarray
+    ) -> np.ndarray:
+        c1 = np.cos(q[0])
+        c2, s2 = np.cos(q[1]), np.sin(q[1])
+        c12 = np.cos(q[0] + q[1])
+        a1, a2 = qr_ddot
+        b1, b2 = qr_dot
+        v1, v2 = v
+        gc12 = self._g_over_l1 * c12
+        return np.array(
+            [
+                [
+                    a1,
+                    a1 + a2,
+                    c2 * (2 * a1 + a2) - s2 * (v2 * b1 + (v1 + v2) * b2) + gc12,
+                    self.g * c1,
+                ],
+                [0.0, a1 + a2, c2 * a1 + s2 * v1 * b1 + gc12, 0.0],
+            ]
+        )
+
+
+def _moving_joints(plant: MultibodyPlant) -> list:
+    return [
+        plant.get_joint(i)
+        for i in plant.GetJointIndices()
+        if plant.get_joint(i).num_velocities() > 0
+    ]
+
+
+def _moving_bodies(plant: MultibodyPlant) -> list:
+    return [j.child_body() for j in _moving_joints(plant)]
+
+
+class RobotModel:
+    """The controller's model of the arm: kinematics, dynamics and the regressor.
+
+    It owns a continuous MultibodyPlant parsed from the scenario's URDF and one context, so a
+    call sets the state once and asks Drake for what it needs. Not thread-safe (one per diagram).
+    """
+
+    def __init__(self, config: RobotConfig) -> None:
+        plant = MultibodyPlant(time_step=0.0)
+        add_robot(plant, config)
+        plant.Finalize()
+        self.plant = plant
+        self.config = config
+        self.n = plant.num_velocities()
+        if plant.num_positions() != self.n:
+            raise ScenarioError(
+                f"robot.urdf: {config.urdf!r} is not allowed; only revolute and prismatic "
+                "joints (as many positions as velocities)"
+            )
+        if plant.num_actuators() != self.n:
+            raise ScenarioError(
+                f"robot.urdf: {config.urdf!r} is not allowed; it has {plant.num_actuators()} "
+                f"actuators for {self.n} joints (one transmission per joint is needed)"
+            )
+        if not plant.HasFrameNamed(config.end_effector_frame):
+            raise ScenarioError(
+                f"robot.end_effector_frame: {config.end_effector_frame!r} is not allowed; "
+                "no such frame in the URDF"
+            )
+        self._ee = plant.GetFrameByName(config.end_effector_frame)
+        self._world = plant.world_frame()
+        self._axes = np.array(config.task_axes, dtype=int)
+        self.p = len(self._axes)
+        self._context = plant.CreateDefaultContext()
+        self._origin = np.zeros(3)
+        if config.regressor == "analytic":
+            self.regressor: Regressor = TwoLinkRegressor(plant)
+        else:  # validated earlier
+            raise ScenarioError(f"robot.regressor: {config.regressor!r} is not allowed")
+        self.w = self.regressor.w
+        self.theta_true = self.regressor.theta_true
+
+    @classmethod
+    def from_config(cls, config: RobotConfig) -> RobotModel:
+        return cls(config)
+
+    # ---- kinematics ---------------------------------------------------------------------
+
+    def _set_q(self, q: np.ndarray) -> None:
+        self.plant.SetPositions(self._context, q)
+
+    def _set_v(self, v: np.ndarray) -> None:
+        self.plant.SetVelocities(self._context, v)
+
+    def ee_position(self, q: np.ndarray) -> np.ndarray:
+        """X = h(q): the end effector's task coordinates."""
+        self._set_q(q)
+        return self._h()
+
+    def _h(self) -> np.ndarray:
+        x = self.plant.CalcPointsPositions(self._context, self._ee, self._origin, self._world)
+        return x[self._axes, 0]
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """J(q) = ∂h/∂q, p×n."""
+        self._set_q(q)
+        return self._J()
+
+    def _J(self) -> np.ndarray:
+        J = self.plant.CalcJacobianTranslationalVelocity(
+            self._context,
+            JacobianWrtVariable.kV,
+            self._ee,
+            self._origin,
+            self._world,
+            self._world,
+        )
+        return J[self._axes]
+
+    def _bias(self, v: np.ndarray) -> np.ndarray:
+        self._set_v(v)
+        a = self.plant.CalcBiasTranslationalAcceleration(
+            self._context,
+            JacobianWrtVariable.kV,
+            self._ee,
+            self._origin,
+            self._world,
+            self._world,
+        )
+        return a[self._axes, 0]
+
+    def jdot_v(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """J̇(q, q̇) q̇ (Drake's bias acceleration of the end effector)."""
+        self._set_q(q)
+        return self._bias(v)
+
+    def jdot_times(self, q: np.ndarray, v: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """J̇(q, q̇) b, by polarization of the bias acceleration."""
+        self._set_q(q)
+        return self._jdot_times(v, b)
+
+    def _jdot_times(self, v: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return 0.25 * (self._bias(v + b) - self._bias(v - b))
+
+    def jdot(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The full J̇(q, q̇), p×n, column by column by polarization."""
+        self._set_q(q)
+        return self._jdot(v)
+
+    def _jdot(self, v: np.ndarray) -> np.ndarray:
+        eye = np.eye(self.n)
+        return np.column_stack([self._jdot_times(v, eye[:, j]) for j in range(self.n)])
+
+    def reference(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        xd: np.ndarray,
+        xd_dot: np.ndarray,
+        xd_ddot: np.ndarray,
+        lam: np.ndarray,
+        exact: bool = True,
+    ) -> dict[str, np.ndarray]:
+        """The task-space reference of law (2): e, ė, q̇r, q̈r, s, with X and J.
+
+        q̇r = J⁺(Ẋ^d − λe), s = q̇ − q̇r, J⁺ = J⁻¹ (n = p) or Jᵀ(JJᵀ)⁻¹ (n > p).
+        q̈r: exact, d/dt q̇r = J⁺(Ẍ^d − λė) + J̇⁺(Ẋ^d − λe), with J̇⁺u = −J⁻¹J̇J⁻¹u for n = p and
+        J̇⁺ = J̇ᵀA⁻¹ − Jᵀ A⁻¹(J̇Jᵀ + JJ̇ᵀ)A⁻¹, A = JJᵀ, for n > p; or the paper's J⁺(Ẍ^d − λė).
+        """
+        self._set_q(q)
+        x = self._h()
+        J = self._J()
+        e = x - xd
+        e_dot = J @ v - xd_dot
+        u = xd_dot - lam * e
+        u_dot = xd_ddot - lam * e_dot
+        if self.n == self.p:
+            lu = np.linalg.solve(J, np.column_stack([u, u_dot]))
+            qr_dot, qr_ddot = lu[:, 0], lu[:, 1]
+            if exact:
+                qr_ddot = qr_ddot - np.linalg.solve(J, self._jdot_times(v, qr_dot))
+        else:
+            A = J @ J.T
+            Ainv_u = np.linalg.solve(A, np.column_stack([u, u_dot]))
+            qr_dot = J.T @ Ainv_u[:, 0]
+            qr_ddot = J.T @ Ainv_u[:, 1]
+            if exact:
+                Jd = self._jdot(v)
+                y = Ainv_u[:, 0]
+                qr_ddot = qr_ddot + Jd.T @ y - J.T @ np.linalg.solve(A, (Jd @ J.T + J @ Jd.T) @ y)
+        return dict(x=x, J=J, e=e, e_dot=e_dot, qr_dot=qr_dot, qr_ddot=qr_ddot, s=v - qr_dot)
+
+    def pseudo_inverse(self, J: np.ndarray) -> np.ndarray:
+        """J⁺ as the paper defines it."""
+        if J.shape[0] == J.shape[1]:
+            return np.linalg.inv(J)
+        return J.T @ np.linalg.inv(J @ J.T)
+
+    # ---- dynamics -----------------------------------------------------------------------
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        self._set_q(q)
+        return self.plant.CalcMassMatrix(self._context)
+
+    def bias_term(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, v) v (Drake's bias term)."""
+        self._set_q(q)
+        self._set_v(v)
+        return self.plant.CalcBiasTerm(self._context)
+
+    def coriolis_times(self, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """C(q, a) b of the Christoffel form, by polarization of the bias term."""
+        return 0.25 * (self.bias_term(q, a + b) - self.bias_term(q, a - b))
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q), the gradient of the potential (minus Drake's generalized gravity force)."""
+        self._set_q(q)
+        return -self.plant.CalcGravityGeneralizedForces(self._context)
+
+    def Y(
+        self, q: np.ndarray, v: np.ndarray, qr_dot: np.ndarray, qr_ddot: np.ndarray
+    ) -> np.ndarray:
+        return self.regressor(q, v, qr_dot, qr_ddot)

@@ -1,0 +1,243 @@
+"""Runs a scenario: builds its diagram, simulates it, and writes the log and the summary.
+
+The log (``log.npz``, SI units, one row per sample on the scenario's fixed log period) holds
+``t`` (N,), ``q`` ``v`` (N,n), ``x`` ``x_d`` ``e`` (N,p), ``s`` (N,n), ``tau_cmd`` (τᵖ)
+``tau_applied`` (N,n), ``xi`` (N,n), ``theta_hat`` (N,w), ``delta_hat`` (N,n), ``V`` (N,).
+``summary.json`` holds the status, t_end, wall_s (simulation only), build_s, the integrator's
+statistics and the tracking metrics. Output goes to a temporary folder renamed into place at
+the end, so a folder either holds a complete run or does not exist.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import EventStatus
+
+from satfault_drake.diagram import LOG_SIGNALS, BuiltDiagram, build_diagram
+from satfault_drake.scenario import Scenario, dump_scenario
+
+
+@dc.dataclass
+class RunResult:
+    """What a run produced: the log arrays, the summary, and the built diagram."""
+
+    log: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    built: BuiltDiagram
+    out_dir: Path | None = None
+
+
+def tail_window(duration: float) -> float:
+    """The final window the tracking metrics average over: 10 s, or a third of a shorter run."""
+    return min(10.0, duration / 3.0)
+
+
+def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
+    """Tracking metrics of a log (SI units)."""
+    t = log["t"]
+    if t.size == 0:
+        return {}
+    e = np.linalg.norm(log["e"], axis=1)
+    s = np.linalg.norm(log["s"], axis=1)
+    tail_s = tail_window(duration)
+    tail = t >= t[-1] - tail_s - 1e-9
+    return {
+        "tail_s": tail_s,
+        "mean_e_tail": float(e[tail].mean()),
+        "max_e_tail": float(e[tail].max()),
+        "mean_s_tail": float(s[tail].mean()),
+        "max_s_tail": float(s[tail].max()),
+        "max_e": float(e.max()),
+        "rms_e": float(np.sqrt(np.mean(e**2))),
+        "final_e": float(e[-1]),
+        "max_abs_tau_cmd": np.abs(log["tau_cmd"]).max(axis=0).tolist(),
+        "max_abs_tau_applied": np.abs(log["tau_applied"]).max(axis=0).tolist(),
+        "max_theta_hat_norm": float(np.linalg.norm(log["theta_hat"], axis=1).max()),
+        "final_theta_hat": log["theta_hat"][-1].tolist(),
+        "final_delta_hat": log["delta_hat"][-1].tolist(),
+        "max_xi_norm": float(np.linalg.norm(log["xi"], axis=1).max()),
+    }
+
+
+def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]:
+    """The loggers' samples as the log format's arrays."""
+    n = built.robot.n
+    data = {}
+    t = None
+    for name, logger in built.loggers.items():
+        log = logger.FindLog(root_context)
+        if t is None:
+            t = log.sample_times().copy()
+        data[name] = log.data().T.copy()
+    state = data.pop("state")
+    out = {"t": t, "q": state[:, :n], "v": state[:, n:]}
+    out.update(data)
+    out["V"] = out["V"][:, 0]
+    return {name: out[name] for name in ("t", *LOG_SIGNALS)}
+
+
+def _integrator_stats(simulator: Simulator) -> dict[str, Any]:
+    integrator = simulator.get_integrator()
+    stats = {
+        "num_steps_taken": simulator.get_num_steps_taken(),
+        "num_discrete_updates": simulator.get_num_discrete_updates(),
+        "num_publishes": simulator.get_num_publishes(),
+        "num_derivative_evaluations": integrator.get_num_derivative_evaluations(),
+        "num_integrator_steps": integrator.get_num_steps_taken(),
+        "num_step_shrinkages_from_error_control": (
+            integrator.get_num_step_shrinkages_from_error_control()
+        ),
+        "num_substep_failures": integrator.get_num_substep_failures(),
+        "largest_step_size": integrator.get_largest_step_size_taken(),
+    }
+    smallest = integrator.get_smallest_adapted_step_size_taken()
+    if math.isfinite(smallest):
+        stats["smallest_adapted_step_size"] = smallest
+    return stats
+
+
+def run_simulation(
+    scenario: Scenario, *, progress: bool = False, built: BuiltDiagram | None = None
+) -> RunResult:
+    """Builds (unless given) and simulates the scenario in memory; writes nothing."""
+    if built is None:
+        built = build_diagram(scenario)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    built.plant.SetPositions(plant_context, np.asarray(scenario.initial.q, dtype=float))
+    built.plant.SetVelocities(plant_context, np.asarray(scenario.initial.v, dtype=float))
+
+    status = "completed"
+    reason = ""
+    duration = scenario.duration
+    bar = _Progress(duration) if progress else None
+
+    def monitor(root_context: Any) -> EventStatus:
+        nonlocal status, reason
+        x = root_context.get_continuous_state_vector().CopyToVector()
+        if not np.all(np.isfinite(x)):
+            status, reason = "diverged", "non-finite state"
+            return EventStatus.ReachedTermination(built.diagram, reason)
+        if bar is not None:
+            bar.update(root_context.get_time())
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    start = time.perf_counter()
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(duration)
+    except RuntimeError as e:
+        status, reason = "failed", str(e).splitlines()[0]
+    except KeyboardInterrupt:
+        status, reason = "interrupted", "interrupted by the user"
+    wall_s = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    log = collect_log(built, context)
+    summary = {
+        "scenario": scenario.name,
+        "law": scenario.controller.law,
+        "time_model": scenario.time_model.kind,
+        "status": status,
+        "reason": reason,
+        "t_end": float(context.get_time()),
+        "duration": duration,
+        "wall_s": wall_s,
+        "build_s": built.build_s,
+        "realtime_factor": float(context.get_time()) / wall_s if wall_s > 0 else math.inf,
+        "integrator": scenario.simulator.integration_scheme,
+        "accuracy": scenario.simulator.accuracy,
+        "stats": _integrator_stats(simulator),
+        "metrics": metrics(log, duration),
+    }
+    return RunResult(log=log, summary=summary, built=built)
+
+
+def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
+    """Writes log.npz, summary.json and scenario.yaml into ``out_dir`` atomically."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and any(out_dir.iterdir()) and not force:
+        raise FileExistsError(f"{out_dir}: exists and is not empty (use --force to replace it)")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    try:
+        np.savez(tmp / "log.npz", **result.log)
+        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+        (tmp / "scenario.yaml").write_text(dump_scenario(result.built.scenario))
+        if out_dir.exists():
+            old = out_dir.with_name(f".{out_dir.name}.old.{os.getpid()}")
+            out_dir.rename(old)
+            tmp.rename(out_dir)
+            shutil.rmtree(old)
+        else:
+            tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    result.out_dir = out_dir
+    return out_dir
+
+
+def simulate(
+    scenario: Scenario,
+    out_dir: str | Path | None = None,
+    *,
+    force: bool = False,
+    progress: bool = False,
+) -> RunResult:
+    """Runs the scenario; with ``out_dir``, writes its log and summary there."""
+    result = run_simulation(scenario, progress=progress)
+    if out_dir is not None:
+        write_run(result, Path(out_dir), force=force)
+    return result
+
+
+def load_log(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """Reads a run's log.npz back as a dict of arrays."""
+    with np.load(Path(run_dir) / "log.npz") as data:
+        return {k: data[k] for k in data.files}
+
+
+class _Progress:
+    """A one-line progress bar on stderr: simulated time against the duration."""
+
+    def __init__(self, duration: float) -> None:
+        self._duration = duration
+        self._start = time.perf_counter()
+        self._last = -1.0
+        self._shown = False
+
+    def update(self, t: float) -> None:
+        now = time.perf_counter()
+        if now - self._start < 2.0 or now - self._last < 0.2:
+            return
+        self._last = now
+        frac = min(t / self._duration, 1.0)
+        width = 30
+        filled = int(frac * width)
+        sys.stderr.write(
+            f"\r[{'#' * filled}{'.' * (width - filled)}] t = {t:7.2f} / {self._duration:g} s"
+            f"  ({now - self._start:5.1f} s wall)"
+        )
+        sys.stderr.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        if self._shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()

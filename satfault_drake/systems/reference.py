@@ -1,0 +1,66 @@
+"""The task-space reference of law (2): e, ė, q̇r, q̈r and the filtered error s."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+from satfault_drake.robot import RobotModel
+from satfault_drake.systems._common import declare_cached
+
+
+class TaskSpaceReference(LeafSystem):
+    """e = h(q) − X^d, ė = J q̇ − Ẋ^d, q̇r = J⁺(Ẋ^d − λe), s = q̇ − q̇r (paper, below (2)).
+
+    q̈r is the exact derivative of q̇r by default, J⁺(Ẍ^d − λė) + J̇⁺(Ẋ^d − λe), which the proof
+    of Theorem 1 needs (ṡ = q̈ − q̈r); ``exact=False`` gives the paper's printed J⁺(Ẍ^d − λė)
+    (NOTES.md 4.1). The math is the robot layer's (:meth:`RobotModel.reference`).
+
+    Inputs: ``state`` (q, q̇), ``x_d``, ``xd_dot``, ``xd_ddot``. Outputs: ``x``, ``e``, ``e_dot``,
+    ``s``, ``qr_dot``, ``qr_ddot`` and ``J`` (p×n, row-major), all computed once per context.
+    """
+
+    def __init__(self, robot: RobotModel, lam: np.ndarray, exact: bool = True) -> None:
+        super().__init__()
+        self._robot = robot
+        self._lam = np.asarray(lam, dtype=float)
+        self._exact = exact
+        n, p = robot.n, robot.p
+        self._n = n
+        self._state_port = self.DeclareVectorInputPort("state", 2 * n)
+        self._xd_port = self.DeclareVectorInputPort("x_d", p)
+        self._xd_dot_port = self.DeclareVectorInputPort("xd_dot", p)
+        self._xd_ddot_port = self.DeclareVectorInputPort("xd_ddot", p)
+        inputs = {
+            self.input_port_ticket(port.get_index())
+            for port in (self._state_port, self._xd_port, self._xd_dot_port, self._xd_ddot_port)
+        }
+        entry = declare_cached(self, "task-space reference", self._compute, inputs)
+        self._eval = entry.Eval
+        cache_only = {entry.ticket()}
+        sizes = dict(x=p, e=p, e_dot=p, s=n, qr_dot=n, qr_ddot=n, J=p * n)
+        self._ports = {
+            name: self.DeclareVectorOutputPort(name, size, self._make_calc(name), cache_only)
+            for name, size in sizes.items()
+        }
+
+    def _compute(self, context: Context) -> dict[str, np.ndarray]:
+        state = self._state_port.Eval(context)
+        q, v = state[: self._n], state[self._n :]
+        out = self._robot.reference(
+            q,
+            v,
+            self._xd_port.Eval(context),
+            self._xd_dot_port.Eval(context),
+            self._xd_ddot_port.Eval(context),
+            self._lam,
+            self._exact,
+        )
+        out["J"] = out["J"].ravel()
+        return out
+
+    def _make_calc(self, name: str):  # noqa: ANN202
+        def calc(context: Context, output: BasicVector) -> None:
+            output.SetFromVector(self._eval(context)[name])
+
+        return calc
