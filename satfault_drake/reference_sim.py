@@ -345,7 +345,6 @@ class _ClosedLoop:
         if law == "proposed":
             delta_err = delta_hat - delta
             V_delta = 0.5 * (delta_err @ (delta_err / self.Gamma_delta))
-            xi_norm = math.sqrt(xi @ xi)
             with np.errstate(over="ignore", invalid="ignore"):
                 V = (
                     V
@@ -437,7 +436,7 @@ def simulate_reference(
 
     y = loop.y0.copy()
     nfev = 0
-    states, deltas = [], []
+    states = []
     for k, (t0, t1, delta) in enumerate(segments):
         last = k == len(segments) - 1
         # Each logged time belongs to one segment: [t0, t1) except for the last, [t0, t1].
@@ -457,10 +456,8 @@ def simulate_reference(
             raise RuntimeError(f"solve_ivp failed on [{t0}, {t1}]: {sol.message}")
         nfev += sol.nfev
         states.append(sol.y[:, : t_seg.size].T)
-        deltas.append(np.broadcast_to(delta, (t_seg.size, 2)))
         y = sol.y[:, -1].copy()
     Y = np.concatenate(states)
-    D = np.concatenate(deltas)
     if Y.shape[0] != t_log.size:
         raise RuntimeError(f"logged {Y.shape[0]} samples, expected {t_log.size}")
 
@@ -472,15 +469,10 @@ def simulate_reference(
         log[key] = np.empty((n, 2))
     log["V"] = np.empty(n)
     for k in range(n):
-        _, sig = loop.evaluate(float(t_log[k]), Y[k], D[k], signals=True)
+        t = float(t_log[k])
+        _, sig = loop.evaluate(t, Y[k], loop.delta_at(t), signals=True)
         for key in keys2:
             log[key][k] = sig[key]
         log["V"][k] = sig["V"]
-    # The states themselves come from the solver, not from the signal pass.
-    if loop.law == "aux":
-        log["xi"] = Y[:, 8:10].copy()
-    elif loop.law == "proposed":
-        log["delta_hat"] = Y[:, 8:10].copy()
-        log["xi"] = Y[:, 10:12].copy()
     log["nfev"] = np.array(nfev)
     return log

@@ -267,10 +267,11 @@ class RobotModel:
         u = xd_dot - lam * e
         u_dot = xd_ddot - lam * e_dot
         if self.n == self.p:
-            lu = np.linalg.solve(J, np.column_stack([u, u_dot]))
-            qr_dot, qr_ddot = lu[:, 0], lu[:, 1]
+            J_inv = np.linalg.inv(J)
+            qr_dot = J_inv @ u
             if exact:
-                qr_ddot = qr_ddot - np.linalg.solve(J, self._jdot_times(v, qr_dot))
+                u_dot = u_dot - self._jdot_times(v, qr_dot)
+            qr_ddot = J_inv @ u_dot
         else:
             A = J @ J.T
             Ainv_u = np.linalg.solve(A, np.column_stack([u, u_dot]))

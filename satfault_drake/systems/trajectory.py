@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
 from satfault_drake.scenario import TrajectoryConfig
+from satfault_drake.systems._common import declare_cached
 
 
 class DesiredTrajectory(LeafSystem):
@@ -24,10 +25,17 @@ class DesiredTrajectory(LeafSystem):
         self._w = np.asarray(config.frequency, dtype=float)
         self._phi = np.asarray(config.phase, dtype=float)
         p = self._c.size
-        time = {self.time_ticket()}
-        self._x_port = self.DeclareVectorOutputPort("x_d", p, self._calc_x, time)
-        self._xd_port = self.DeclareVectorOutputPort("xd_dot", p, self._calc_xd, time)
-        self._xdd_port = self.DeclareVectorOutputPort("xd_ddot", p, self._calc_xdd, time)
+        entry = declare_cached(
+            self,
+            "X^d and derivatives",
+            lambda c: self.evaluate(c.get_time()),
+            {self.time_ticket()},
+        )
+        self._eval = entry.Eval
+        cached = {entry.ticket()}
+        self._x_port = self.DeclareVectorOutputPort("x_d", p, self._calc_x, cached)
+        self._xd_port = self.DeclareVectorOutputPort("xd_dot", p, self._calc_xd, cached)
+        self._xdd_port = self.DeclareVectorOutputPort("xd_ddot", p, self._calc_xdd, cached)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(X^d, Ẋ^d, Ẍ^d) at time t."""
@@ -39,10 +47,10 @@ class DesiredTrajectory(LeafSystem):
         return x, xd, xdd
 
     def _calc_x(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.evaluate(context.get_time())[0])
+        out.SetFromVector(self._eval(context)[0])
 
     def _calc_xd(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.evaluate(context.get_time())[1])
+        out.SetFromVector(self._eval(context)[1])
 
     def _calc_xdd(self, context: Context, out: BasicVector) -> None:
-        out.SetFromVector(self.evaluate(context.get_time())[2])
+        out.SetFromVector(self._eval(context)[2])
