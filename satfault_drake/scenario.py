@@ -16,6 +16,7 @@ its full path in the file, the value given and what is allowed.
 import copy
 import dataclasses as dc
 import math
+import re
 import typing
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,29 @@ TIME_MODELS = ("continuous", "sampled")
 REGRESSORS = ("analytic",)
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 PACKAGE_PREFIX = "package://satfault_drake/"
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, also reading YAML 1.2 floats such as 1e-5 (YAML 1.1 wants 1.0e-5)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+][0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parses YAML text with the scenario loader (safe, YAML 1.2 floats)."""
+    return yaml.load(text, Loader=_Loader)
 
 
 class ScenarioError(ValueError):
@@ -258,7 +282,7 @@ def load_scenario(
         text = data
         base_dir = Path.cwd()
     try:
-        raw = yaml.safe_load(text)
+        raw = parse_yaml(text)
     except yaml.YAMLError as e:
         first = str(e).splitlines()[0] if str(e) else "not YAML"
         raise ScenarioError(f"{filename or 'scenario'}: not a YAML file ({first})") from None
@@ -462,3 +486,33 @@ def validate(scenario: Scenario) -> None:
         f"accuracy={s.accuracy}, max_step_size={s.max_step_size}",
         "both must be > 0",
     )
+
+
+def condition_warnings(scenario: Scenario) -> list[str]:
+    """The gains that break the paper's sufficient conditions: warnings, not errors.
+
+    Proposed law: (20) K_s > I and (21) K_ξ > ½(I + K_PᵀK_P). Law (6): the conditions the
+    prior work states below (12), K_s > I (a lower bound of JᵀK_J J + K_s) and
+    K_ξ − ½(I + K_PᵀK_P) ≥ ½I.
+    """
+    g = scenario.controller.gains
+    law = scenario.controller.law
+    out = []
+    if law in ("proposed", "aux"):
+        bad = [i for i, k in enumerate(g.K_s) if not k > 1.0]
+        if bad:
+            eq = "(20)" if law == "proposed" else "(12)"
+            out.append(
+                f"controller.gains.K_s: {g.K_s} breaks condition {eq} K_s > I at joint(s) {bad}"
+            )
+        excess = [kx - 0.5 * (1.0 + kp**2) for kx, kp in zip(g.K_xi, g.K_P, strict=True)]
+        if law == "proposed":
+            bad, eq = [i for i, d in enumerate(excess) if not d > 0], "(21) K_xi > (I + K_P^2)/2"
+        else:
+            bad, eq = [i for i, d in enumerate(excess) if not d >= 0.5], "K_xi - (I+K_P^2)/2 >= I/2"
+        if bad:
+            out.append(
+                f"controller.gains.K_xi: {g.K_xi} with K_P = {g.K_P} breaks condition {eq} "
+                f"at joint(s) {bad}"
+            )
+    return out

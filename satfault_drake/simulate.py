@@ -102,10 +102,9 @@ def _integrator_stats(simulator: Simulator) -> dict[str, Any]:
         "num_substep_failures": integrator.get_num_substep_failures(),
         "largest_step_size": integrator.get_largest_step_size_taken(),
     }
-    smallest = integrator.get_smallest_adapted_step_size_taken()
-    if math.isfinite(smallest):
-        stats["smallest_adapted_step_size"] = smallest
-    return stats
+    stats["smallest_adapted_step_size"] = integrator.get_smallest_adapted_step_size_taken()
+    # JSON has no NaN or inf: statistics that do not apply (no continuous state) are null.
+    return {k: (v if math.isfinite(v) else None) for k, v in stats.items()}
 
 
 def run_simulation(
@@ -168,6 +167,17 @@ def run_simulation(
     return RunResult(log=log, summary=summary, built=built)
 
 
+def _json_safe(value: Any) -> Any:
+    """JSON has no inf or NaN: they are written as the strings "inf", "-inf" and "nan"."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
+
+
 def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
     """Writes log.npz, summary.json and scenario.yaml into ``out_dir`` atomically."""
     out_dir = Path(out_dir)
@@ -177,7 +187,8 @@ def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
     try:
         np.savez(tmp / "log.npz", **result.log)
-        (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
+        summary = json.dumps(_json_safe(result.summary), indent=2, allow_nan=False)
+        (tmp / "summary.json").write_text(summary + "\n")
         (tmp / "scenario.yaml").write_text(dump_scenario(result.built.scenario))
         if out_dir.exists():
             old = out_dir.with_name(f".{out_dir.name}.old.{os.getpid()}")

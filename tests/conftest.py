@@ -1,7 +1,15 @@
-"""Shared fixtures: the scenario files, the robot model, and cached paper runs."""
+"""Shared fixtures: the scenario files, the robot model, and the paper's 30 s runs.
+
+The paper runs are expensive (the law-(6) run is stiff under saturation and takes minutes), so
+each is computed once per test session and shared between pytest-xdist workers through a folder
+of the session: the first worker that needs a run computes it under a file lock and writes it
+with the same code as ``satfault run``; the others read it. Tests that need the law-(6) run are
+collected first, so one worker starts on it while the other runs the rest of the suite.
+"""
 
 from __future__ import annotations
 
+import fcntl
 import functools
 from pathlib import Path
 
@@ -12,26 +20,60 @@ from satfault_drake.scenario import RobotConfig, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
+SLOWEST_RUN = "fig1_law6_saturation"
+_SHARED: Path | None = None
 
 
 def scenario_path(name: str) -> Path:
     return DIAGRAMS / f"{name}.yaml"
 
 
-@functools.cache
-def paper_run(name: str):
-    """The Drake run of a paper scenario, computed once per test session."""
-    from satfault_drake.simulate import run_simulation
+class _StoredRun:
+    def __init__(self, log: dict, summary: dict) -> None:
+        self.log = log
+        self.summary = summary
 
-    return run_simulation(load_scenario(scenario_path(name)))
+
+@functools.cache
+def paper_run(name: str) -> _StoredRun:
+    """The Drake run of a paper scenario, computed once per test session (across workers)."""
+    import json
+
+    from satfault_drake.simulate import load_log, run_simulation, write_run
+
+    assert _SHARED is not None
+    out = _SHARED / name
+    with open(_SHARED / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "summary.json").is_file():
+            write_run(run_simulation(load_scenario(scenario_path(name))), out)
+    return _StoredRun(load_log(out), json.loads((out / "summary.json").read_text()))
 
 
 @functools.cache
 def reference_run(name: str):
-    """The numpy/scipy reference run of a paper scenario, computed once per test session."""
+    """The numpy/scipy reference run of a paper scenario, at tight tolerances."""
     from satfault_drake.reference_sim import simulate_reference
 
-    return simulate_reference(load_scenario(scenario_path(name)), rtol=1e-9, atol=1e-11)
+    return simulate_reference(
+        load_scenario(scenario_path(name)), method="DOP853", rtol=1e-10, atol=1e-12
+    )
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _shared_runs(tmp_path_factory, worker_id):
+    global _SHARED
+    base = tmp_path_factory.getbasetemp()
+    if worker_id != "master":
+        base = base.parent  # shared by all workers of this session
+    _SHARED = base / "paper_runs"
+    _SHARED.mkdir(parents=True, exist_ok=True)
+    yield
+
+
+def pytest_collection_modifyitems(config, items):
+    # The law-(6) run first, so that a worker starts on it at once.
+    items.sort(key=lambda item: 0 if "law6" in item.name else 1)
 
 
 @pytest.fixture(scope="session")
