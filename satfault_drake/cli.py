@@ -2,23 +2,44 @@
 
     satfault run diagrams/fig3_proposed_sat_fault.yaml --out runs/fig3
     satfault run diagrams/ideal.yaml --set actuator.u_max=[20,20] --set duration=10
+    satfault compare runs/a runs/b --atol 1e-9 --atol-signal V=1e-6
+    satfault figures --out figures            (or --from RUNS_DIR to re-plot prepared runs)
+    satfault plot runs/fig3                   (a quick look: runs/fig3/quick_look.png)
+    satfault diagram diagrams/ideal.yaml --out diagrams/ideal.svg
 
-Exit status: 0 for a completed run, 2 for a scenario refused before anything ran, 3 for a run
-that stopped early (diverged, failed, interrupted), with one line saying what and when.
+Exit status: 0 for success (a completed run, equal logs), 1 for logs that differ (compare),
+2 for bad input refused before anything was written, with one line ``satfault: error: ...``,
+3 for a run that stopped early (diverged, failed, interrupted), with one line saying what and
+when. Every output file is written to a temporary file and renamed into place, so a failed
+command leaves no partial output.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
+import json
+import math
+import os
 import sys
+import tempfile
+import textwrap
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, BinaryIO, NoReturn
 
+import numpy as np
 import yaml
 
-from satfault_drake.scenario import ScenarioError
+from satfault_drake.scenario import ScenarioError, parse_yaml
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 2, 3
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from satfault_drake.scenario import Scenario
+
+EXIT_OK, EXIT_DIFFERENT, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 1, 2, 3
 
 
 def _parse_set(items: list[str]) -> dict[str, object]:
@@ -28,7 +49,7 @@ def _parse_set(items: list[str]) -> dict[str, object]:
         if not sep or not key:
             raise ScenarioError(f"--set {item!r}: expected FIELD.PATH=VALUE")
         try:
-            overrides[key.strip()] = yaml.safe_load(text)
+            overrides[key.strip()] = parse_yaml(text)
         except yaml.YAMLError:
             raise ScenarioError(f"--set {item!r}: the value is not valid YAML") from None
     return overrides
@@ -77,21 +98,371 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --------------------------------------------------------------------------------------------
+# Shared helpers of the tool commands.
+
+
+class CliError(Exception):
+    """Bad input to a command: reported as one line, exit status 2."""
+
+
+class _UsageError(CliError):
+    """A command line argparse refused."""
+
+
+def _write_outputs(writers: dict[Path, Callable[[BinaryIO], None]]) -> list[Path]:
+    """Writes every output to a temporary file beside it, then renames them all into place.
+
+    A failure while writing leaves no output file (and no temporary one) behind.
+    """
+    tmps: dict[Path, Path] = {}
+    made_dirs: list[Path] = []
+    try:
+        for path, write in writers.items():
+            missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
+            path.parent.mkdir(parents=True, exist_ok=True)
+            made_dirs.extend(reversed(missing))
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            tmps[path] = Path(tmp)
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(tmp, 0o666 & ~mask)
+        for path, tmp in tmps.items():
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp in tmps.values():
+            tmp.unlink(missing_ok=True)
+        for d in reversed(made_dirs):
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        raise
+    return list(writers)
+
+
+def _refuse_existing(paths: list[Path], force: bool, option: str = "--out") -> None:
+    for path in paths:
+        if path.exists() and path.is_dir():
+            raise CliError(f"{option} {path}: is a folder, expected a file name")
+    existing = [p for p in paths if p.exists()]
+    if existing and not force:
+        names = ", ".join(str(p) for p in existing)
+        verb = "exists" if len(existing) == 1 else "exist"
+        raise CliError(f"{option}: {names} already {verb}; use --force to replace")
+
+
+def _log_file(path_text: str) -> Path:
+    """The log.npz of a run folder, or the file itself."""
+    path = Path(path_text)
+    if path.is_dir():
+        log = path / "log.npz"
+        if not log.is_file():
+            raise CliError(f"{path}: no log.npz in this folder (not a run folder)")
+        return log
+    if path.is_file():
+        return path
+    raise CliError(f"{path}: no such run folder or log file")
+
+
+def _read_log(path_text: str) -> dict[str, np.ndarray]:
+    path = _log_file(path_text)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise CliError(f"{path}: not a log (an .npz of named arrays)")
+            return {k: data[k] for k in data.files}
+    except CliError:
+        raise
+    except Exception as e:  # np.load raises many kinds on a file that is not an npz
+        raise CliError(f"{path}: not a readable log.npz ({type(e).__name__}: {e})") from None
+
+
+# The signals of the log format the figures draw.
+PLOTTED_SIGNALS = (
+    "t",
+    "x",
+    "x_d",
+    "e",
+    "tau_cmd",
+    "tau_applied",
+    "xi",
+    "theta_hat",
+    "delta_hat",
+    "V",
+)
+
+
+def _read_run(run_dir: Path) -> tuple[dict[str, np.ndarray], Scenario, dict | None]:
+    """A run folder's log, resolved scenario and summary (None when absent or unreadable)."""
+    from satfault_drake.scenario import load_scenario
+
+    if not run_dir.is_dir():
+        raise CliError(f"{run_dir}: no such run folder")
+    if not (run_dir / "scenario.yaml").is_file():
+        raise CliError(f"{run_dir}: no scenario.yaml in this folder (not a run folder)")
+    log = _read_log(str(run_dir))
+    scenario = load_scenario(run_dir / "scenario.yaml")
+    summary = None
+    with contextlib.suppress(OSError, ValueError):
+        summary = json.loads((run_dir / "summary.json").read_text())
+    missing = [k for k in PLOTTED_SIGNALS if k not in log]
+    if missing:
+        raise CliError(f"{run_dir}/log.npz: missing signal(s) {', '.join(missing)}")
+    return log, scenario, summary
+
+
+def _warn_if_stopped(name: str, summary: dict | None) -> None:
+    if summary and summary.get("status", "completed") != "completed":
+        print(
+            f"satfault: warning: {name} {summary['status']} at t = {summary.get('t_end')} s "
+            f"({summary.get('reason', '')}); its figures end there",
+            file=sys.stderr,
+        )
+
+
+def _png_writer(fig: Figure) -> Callable[[BinaryIO], None]:
+    return lambda f: fig.savefig(f, format="png", dpi=120)
+
+
+# --------------------------------------------------------------------------------------------
+# satfault compare
+
+
+def _parse_signal_tolerances(items: list[str]) -> dict[str, float]:
+    tol: dict[str, float] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not sep or not name.strip() or not (math.isfinite(value) and value >= 0):
+            raise CliError(f"--atol-signal {item!r}: expected NAME=X with X a number >= 0")
+        tol[name.strip()] = value
+    return tol
+
+
+def _tolerance_arg(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number >= 0")
+    return value
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from satfault_drake.compare import compare_logs, format_report
+
+    a, b = _read_log(args.a), _read_log(args.b)
+    per_signal = _parse_signal_tolerances(args.atol_signal)
+    result = compare_logs(a, b, per_signal, args.rtol, default_atol=args.atol)
+    print(f"A = {args.a}\nB = {args.b} (reference)\n{format_report(result)}")
+    return EXIT_OK if result.passed else EXIT_DIFFERENT
+
+
+# --------------------------------------------------------------------------------------------
+# satfault figures
+
+# The paper's scenarios the figures come from: file stems in diagrams/ (= run folder names).
+FIGURE_RUNS = {
+    "law6": "fig1_law6_saturation",
+    "proposed": "fig3_proposed_sat_fault",
+    "ideal": "ideal",
+}
+FIGURE_FILES = tuple(f"fig{k}.png" for k in range(1, 6))
+
+
+def paper_scenarios_dir() -> Path:
+    """The repository's diagrams/ folder beside the installed package (an editable install)."""
+    import satfault_drake
+
+    folder = Path(satfault_drake.__file__).resolve().parents[1] / "diagrams"
+    if not folder.is_dir():
+        raise CliError(
+            f"the paper's scenario files are not found: {folder} does not exist (they come "
+            "with the repository; run from a source checkout, or re-plot prepared runs with "
+            "--from RUNS_DIR)"
+        )
+    missing = [n for n in FIGURE_RUNS.values() if not (folder / f"{n}.yaml").is_file()]
+    if missing:
+        raise CliError(f"{folder}: missing scenario file(s) {', '.join(missing)}.yaml")
+    return folder
+
+
+def _paper_figures(
+    runs: dict[str, tuple[dict[str, np.ndarray], Scenario]],
+) -> dict[str, Figure]:
+    from satfault_drake.plotting import (
+        fig_error_norms,
+        fig_torques,
+        fig_tracking,
+        scenario_caption,
+    )
+
+    (law6, s6), (prop, sp), (ideal, si) = runs["law6"], runs["proposed"], runs["ideal"]
+    c6, cp, ci = scenario_caption(s6), scenario_caption(sp), scenario_caption(si)
+    return {
+        "fig1.png": fig_tracking(law6, f"Fig. 1: position tracking under {c6}"),
+        "fig2.png": fig_torques(law6, s6.actuator.u_max, f"Fig. 2: actuator torques under {c6}"),
+        "fig3.png": fig_tracking(prop, f"Fig. 3: position tracking under {cp}"),
+        "fig4.png": fig_torques(prop, sp.actuator.u_max, f"Fig. 4: actuator torques under {cp}"),
+        "fig5.png": fig_error_norms(
+            {f"ideal actuators: {ci}": ideal, c6: law6, cp: prop},
+            "Fig. 5: norms of the tracking errors",
+        ),
+    }
+
+
+def cmd_figures(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CliError(f"--out {out}: exists and is not a folder")
+    targets = [out / name for name in FIGURE_FILES]
+    _refuse_existing(targets, args.force)
+    runs: dict[str, tuple[dict[str, np.ndarray], Scenario]] = {}
+    if args.from_dir is not None:
+        root = Path(args.from_dir)
+        if not root.is_dir():
+            raise CliError(f"--from {root}: no such folder")
+        for key, name in FIGURE_RUNS.items():
+            run_dir = root / name
+            if not run_dir.is_dir():
+                raise CliError(
+                    f"--from {root}: no run folder {name}/ (expected the runs "
+                    f"{', '.join(FIGURE_RUNS.values())})"
+                )
+            log, scenario, summary = _read_run(run_dir)
+            _warn_if_stopped(name, summary)
+            runs[key] = (log, scenario)
+    else:
+        from satfault_drake.scenario import load_scenario
+        from satfault_drake.simulate import run_simulation, write_run
+
+        folder = paper_scenarios_dir()
+        scenarios = {k: load_scenario(folder / f"{n}.yaml") for k, n in FIGURE_RUNS.items()}
+        save = Path(args.save_runs) if args.save_runs else None
+        if save is not None:
+            for name in FIGURE_RUNS.values():
+                d = save / name
+                if d.exists() and (not d.is_dir() or any(d.iterdir())) and not args.force:
+                    raise CliError(f"--save-runs: {d} exists and is not empty; use --force")
+        for key, scenario in scenarios.items():
+            print(
+                f"satfault: running {scenario.name} ({scenario.duration:g} s simulated)...",
+                file=sys.stderr,
+            )
+            result = run_simulation(scenario, progress=sys.stderr.isatty())
+            if result.summary["status"] == "interrupted":
+                raise KeyboardInterrupt  # run_simulation stops quietly; stop the command too
+            _warn_if_stopped(scenario.name, result.summary)
+            if save is not None:
+                write_run(result, save / scenario.name, force=args.force)
+            runs[key] = (result.log, scenario)
+    figures = _paper_figures(runs)
+    written = _write_outputs({out / name: _png_writer(fig) for name, fig in figures.items()})
+    for path in written:
+        print(path)
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# satfault plot
+
+PLOT_FORMATS = ("png", "pdf", "svg")
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from satfault_drake.plotting import fig_quick_look
+
+    given = Path(args.log_dir)
+    run_dir = given.parent if given.is_file() and given.suffix == ".npz" else given
+    out = Path(args.out) if args.out else run_dir / "quick_look.png"
+    fmt = out.suffix.lstrip(".").lower()
+    if fmt not in PLOT_FORMATS:
+        raise CliError(f"--out {out}: unknown image type; allowed: .png, .pdf, .svg")
+    _refuse_existing([out], args.force)
+    log, scenario, summary = _read_run(run_dir)
+    _warn_if_stopped(str(run_dir), summary)
+    fig = fig_quick_look(log, scenario)
+    _write_outputs({out: lambda f: fig.savefig(f, format=fmt, dpi=120)})
+    print(out)
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# satfault diagram
+
+
+def cmd_diagram(args: argparse.Namespace) -> int:
+    from satfault_drake.plotting import block_diagram_dot, dot_program, render_svg
+    from satfault_drake.scenario import load_scenario
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".svg":
+        raise CliError(f"--out {out}: expected a file name ending in .svg")
+    _refuse_existing([out], args.force)
+    dot_program()  # fail early, before building anything, when graphviz is missing
+    svg = render_svg(block_diagram_dot(load_scenario(args.scenario)))
+    _write_outputs({out: lambda f: f.write(svg)})
+    print(out)
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------------------------
+# The parser.
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``satfault: error: ...``) raised, not printed."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+def _subparser(
+    sub: argparse._SubParsersAction, name: str, help_text: str, description: str, epilog: str
+) -> argparse.ArgumentParser:
+    return sub.add_parser(
+        name,
+        help=help_text,
+        description=textwrap.fill(description, width=88),
+        epilog=epilog,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+
+
 def make_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    """The ``satfault`` argument parser with its subcommands."""
+    parser = _Parser(
         prog="satfault",
-        description="Adaptive tracking control under actuator saturation and partial loss of "
-        "effectiveness (Ngo & Liu, JDSMC 2024), simulated as Drake block diagrams.",
-        epilog="example: satfault run diagrams/fig3_proposed_sat_fault.yaml --out runs/fig3",
+        description=textwrap.fill(
+            "Adaptive tracking control under actuator saturation and partial loss of "
+            "effectiveness (Ngo & Liu, JDSMC 2024), simulated as Drake block diagrams.",
+            width=88,
+        ),
+        epilog="examples:\n"
+        "  satfault run diagrams/fig3_proposed_sat_fault.yaml --out runs/fig3\n"
+        "  satfault plot runs/fig3\n"
+        "  satfault compare runs/fig3 runs/fig3_again --atol 1e-9\n"
+        "  satfault figures --out figures\n"
+        "  satfault diagram diagrams/ideal.yaml --out diagrams/ideal.svg --force",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    run = sub.add_parser(
+
+    run = _subparser(
+        sub,
         "run",
-        help="run a scenario and write its log.npz, summary.json and scenario.yaml",
-        description="Runs a scenario YAML file and writes DIR/log.npz, DIR/summary.json and the "
-        "resolved DIR/scenario.yaml (which reruns it exactly).",
-        epilog="example: satfault run diagrams/ideal.yaml --out runs/ideal "
-        "--set actuator.u_max=[20,20]",
+        "run a scenario and write its log.npz, summary.json and scenario.yaml",
+        "Runs a scenario YAML file and writes DIR/log.npz, DIR/summary.json and the "
+        "resolved DIR/scenario.yaml (which reruns it exactly). Exit status: 0 completed, "
+        "2 bad input, 3 stopped early.",
+        "examples:\n"
+        "  satfault run diagrams/ideal.yaml --out runs/ideal --set actuator.u_max=[20,20]\n"
+        "  satfault run diagrams/fig3_proposed_sat_fault.yaml --set duration=5 --quiet",
     )
     run.add_argument("scenario", help="the scenario YAML file")
     run.add_argument(
@@ -111,23 +482,176 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--force", action="store_true", help="replace a non-empty --out folder")
     run.add_argument("--quiet", action="store_true", help="no progress bar, no result line")
     run.set_defaults(func=cmd_run)
+
+    compare = _subparser(
+        sub,
+        "compare",
+        "compare two run logs signal by signal",
+        "Compares the logs of two runs on the same time grid, signal by signal: prints each "
+        "signal's largest deviation, where and when it occurs, and the worst signal. An "
+        "element passes when |A - B| <= atol + rtol*|B| (B is the reference); inf and nan are "
+        "equal only to the same value at the same place. Exit status: 0 equal within "
+        "tolerance, 1 different, 2 bad input (missing log, different signals or time grids).",
+        "examples:\n"
+        "  satfault compare runs/a runs/b\n"
+        "  satfault compare runs/a/log.npz runs/b/log.npz --atol 1e-9 --atol-signal V=1e-3\n"
+        "  satfault compare runs/a runs/b --atol 1e-6 --rtol 1e-9 --atol-signal tau_cmd=1e-4",
+    )
+    compare.add_argument("a", metavar="A", help="a run folder or its log.npz")
+    compare.add_argument("b", metavar="B", help="the reference run folder or its log.npz")
+    compare.add_argument(
+        "--atol",
+        type=_tolerance_arg,
+        default=0.0,
+        metavar="X",
+        help="absolute tolerance of every signal in SI units (default 0: equal)",
+    )
+    compare.add_argument(
+        "--atol-signal",
+        action="append",
+        default=[],
+        metavar="NAME=X",
+        help="absolute tolerance of one signal, overriding --atol (repeatable), e.g. "
+        "--atol-signal theta_hat=1e-6",
+    )
+    compare.add_argument(
+        "--rtol",
+        type=_tolerance_arg,
+        default=0.0,
+        metavar="R",
+        help="relative tolerance, times |B| (default 0)",
+    )
+    compare.set_defaults(func=cmd_compare)
+
+    figures = _subparser(
+        sub,
+        "figures",
+        "make the paper's Figs. 1-5 (running its scenarios, or from prepared runs)",
+        "Writes fig1.png ... fig5.png: Figs. 1-2 from diagrams/fig1_law6_saturation.yaml "
+        "(law (6) under saturation), Figs. 3-4 from diagrams/fig3_proposed_sat_fault.yaml "
+        "(the proposed law under saturation and fault), Fig. 5 the error norms of those and of "
+        "diagrams/ideal.yaml. Without --from it runs the three 30 s scenarios first (law (6) "
+        "takes several minutes).",
+        "examples:\n"
+        "  satfault figures --out figures --save-runs runs/paper\n"
+        "  satfault figures --from runs/paper --out figures --force",
+    )
+    figures.add_argument(
+        "--out",
+        metavar="DIR",
+        default="figures",
+        help="output folder (default: figures/); existing figures are refused unless --force",
+    )
+    source = figures.add_mutually_exclusive_group()
+    source.add_argument(
+        "--from",
+        dest="from_dir",
+        metavar="RUNS_DIR",
+        help="re-plot the run folders RUNS_DIR/fig1_law6_saturation, "
+        "RUNS_DIR/fig3_proposed_sat_fault and RUNS_DIR/ideal instead of running",
+    )
+    source.add_argument(
+        "--save-runs",
+        metavar="DIR",
+        help="also keep the runs as DIR/<scenario>/ run folders, for a later --from DIR",
+    )
+    figures.add_argument(
+        "--force", action="store_true", help="replace existing figures (and --save-runs folders)"
+    )
+    figures.set_defaults(func=cmd_figures)
+
+    plot = _subparser(
+        sub,
+        "plot",
+        "plot one run on one page (quick look)",
+        "Draws every signal of one run on one page: tracking, torques with their limits, "
+        "the filter state xi, the fault estimate against the true fault, the parameter "
+        "estimate against the true parameters, V and the error norm.",
+        "examples:\n"
+        "  satfault plot runs/fig3\n"
+        "  satfault plot runs/fig3 --out fig3_look.pdf --force",
+    )
+    plot.add_argument(
+        "log_dir", metavar="LOG_DIR", help="a run folder (with log.npz and scenario.yaml)"
+    )
+    plot.add_argument(
+        "--out",
+        metavar="FILE",
+        help="the image, .png, .pdf or .svg (default: LOG_DIR/quick_look.png); an existing "
+        "file is refused unless --force",
+    )
+    plot.add_argument("--force", action="store_true", help="replace an existing --out file")
+    plot.set_defaults(func=cmd_plot)
+
+    diagram = _subparser(
+        sub,
+        "diagram",
+        "render the Drake block diagram of a scenario as SVG",
+        "Builds the scenario's closed loop and renders Drake's Graphviz view of it (one level "
+        "deep) to SVG with Graphviz's dot program. The same scenario gives a byte-identical "
+        "SVG with the same Graphviz version.",
+        "examples:\n"
+        "  satfault diagram diagrams/fig3_proposed_sat_fault.yaml --out /tmp/fig3.svg\n"
+        "  satfault diagram diagrams/ideal.yaml --out diagrams/ideal.svg --force",
+    )
+    diagram.add_argument("scenario", help="the scenario YAML file")
+    diagram.add_argument(
+        "--out",
+        metavar="FILE.svg",
+        required=True,
+        help="the SVG file to write; an existing file is refused unless --force",
+    )
+    diagram.add_argument("--force", action="store_true", help="replace an existing --out file")
+    diagram.set_defaults(func=cmd_diagram)
     return parser
 
 
+def _one_line(message: object) -> str:
+    return " ".join(str(message).split())
+
+
+def _os_error_message(e: OSError) -> str:
+    if e.strerror and e.filename:
+        return f"{e.filename}: {e.strerror}"
+    return str(e)
+
+
+# Exceptions that mean bad input, by module; a module not imported yet cannot have raised its
+# own (and importing matplotlib for `satfault run` would cost a second).
+_BAD_INPUT_ERRORS = {
+    "satfault_drake.compare": "LogMismatchError",
+    "satfault_drake.plotting": "DiagramRenderError",
+}
+
+
+def _is_bad_input(e: BaseException) -> bool:
+    if isinstance(e, ScenarioError | CliError):
+        return True
+    for module, name in _BAD_INPUT_ERRORS.items():
+        loaded = sys.modules.get(module)
+        if loaded is not None and isinstance(e, getattr(loaded, name)):
+            return True
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = make_parser()
-    args = parser.parse_args(argv)
+    """Runs the ``satfault`` command line; returns the exit status."""
     try:
+        args = make_parser().parse_args(argv)
         return args.func(args)
-    except ScenarioError as e:
-        print(f"satfault: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except FileExistsError as e:
-        print(f"satfault: error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except SystemExit as e:  # --help, or argparse's own exit
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
     except KeyboardInterrupt:
         print("satfault: interrupted", file=sys.stderr)
         return EXIT_STOPPED
+    except OSError as e:  # FileExistsError from write_run, permissions, a full disk...
+        print(f"satfault: error: {_one_line(_os_error_message(e))}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as e:
+        if not _is_bad_input(e):
+            raise
+        print(f"satfault: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

@@ -1,0 +1,584 @@
+"""The paper's figures from run logs, and the rendered block diagram of a scenario.
+
+    log = load_log("runs/fig3")
+    save_figure(fig_tracking(log, "Fig. 3"), "fig3.png")
+
+Figures are drawn on matplotlib's Agg canvas through :class:`matplotlib.figure.Figure` (no
+pyplot, no display, no global figure registry), so they work headless and in tests. The task
+coordinates are the paper's (x, y) = the log's ``x[:, 0]``, ``x[:, 1]``; units are SI (m, s, N·m).
+
+- :func:`fig_tracking`: end-effector path against the desired one, and x(t), y(t) (Figs. 1, 3).
+- :func:`fig_torques`: commanded τᵖ and applied torque of each joint with ±ū (Figs. 2, 4).
+- :func:`fig_error_norms`: ‖e(t)‖ of several runs on one log-scale axis (Fig. 5).
+- :func:`fig_quick_look`: every signal of one run on one page.
+- :func:`block_diagram_dot`, :func:`render_svg`: the Drake diagram of a scenario as a
+  deterministic SVG (graphviz ``dot``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from satfault_drake.scenario import Scenario
+
+Log = Mapping[str, np.ndarray]
+
+LAW_NAMES = {
+    "ideal": "law (2)",
+    "aux": "law (6)",
+    "proposed": "proposed law (16)",
+}
+ACTUAL_STYLE = dict(color="C0", lw=1.5)
+# Drawn on top of the actual path, so it stays visible where tracking is exact.
+DESIRED_STYLE = dict(color="k", lw=1.1, ls="--", zorder=3)
+LIMIT_STYLE = dict(color="C3", lw=1.0, ls=":")
+# A commanded torque more than this many times the readable range (limits, applied torque) is
+# drawn clipped, with its peak written on the axis.
+OFF_SCALE_FACTOR = 3.0
+
+
+# --------------------------------------------------------------------------------------------
+# Helpers.
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _fmt_vec(values: Sequence[float]) -> str:
+    return "[" + ", ".join("∞" if math.isinf(v) else f"{v:g}" for v in values) + "]"
+
+
+def scenario_caption(scenario: Scenario) -> str:
+    """A short caption of a scenario: its law, ū (N·m) and δ, e.g. for figure titles."""
+    a = scenario.actuator
+    parts = [LAW_NAMES.get(scenario.controller.law, scenario.controller.law)]
+    if all(math.isinf(u) for u in a.u_max):
+        parts.append("no saturation")
+    else:
+        parts.append(f"ū = {_fmt_vec(a.u_max)} N·m")
+    if any(d > 0 for d in a.delta):
+        onset = f" from t = {a.fault_onset:g} s" if a.fault_onset > 0 else ""
+        parts.append(f"δ = {_fmt_vec(a.delta)}{onset}")
+    else:
+        parts.append("no fault")
+    if scenario.time_model.kind == "sampled":
+        parts.append(f"sampled at {1.0 / scenario.time_model.period:g} Hz")
+    return ", ".join(parts)
+
+
+def save_figure(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
+    """Writes the figure as PNG to ``path`` atomically (a temporary file renamed into place)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=dpi)
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _robust_max_abs(values: np.ndarray) -> float:
+    finite = np.abs(values[np.isfinite(values)])
+    return float(np.percentile(finite, 99.5)) if finite.size else 0.0
+
+
+def _finite_max_abs(values: np.ndarray) -> float:
+    finite = np.abs(values[np.isfinite(values)])
+    return float(finite.max()) if finite.size else 0.0
+
+
+def _torque_range(
+    commanded: np.ndarray, applied: np.ndarray, u_max: Sequence[float]
+) -> tuple[float | None, float]:
+    """The symmetric y limit for a torque axis (None: autoscale) and the commanded peak.
+
+    The readable range is set by the finite limits and the applied torque; a commanded torque
+    far beyond it (law (6) under saturation asks for 10⁴ N·m) would flatten everything else, so
+    the axis is then clipped and the caller notes the peak.
+    """
+    finite_u = [u for u in u_max if math.isfinite(u)]
+    # With limits, the applied torque stays within them and the command may run far beyond;
+    # without, the command is the applied torque over (1 - δ): both set the range. Percentiles
+    # leave out the start-up spike of a few samples.
+    typical = [applied] if finite_u else [applied, commanded]
+    core = max(
+        [*finite_u, *(_robust_max_abs(v) for v in typical)],
+    )
+    peak = max(_finite_max_abs(commanded), _finite_max_abs(applied))
+    if core > 0 and peak > OFF_SCALE_FACTOR * core:
+        return 1.2 * core, peak
+    return None, peak
+
+
+def _limit_lines(ax: Axes, u_max: Sequence[float], colors: Sequence[str] | None = None) -> None:
+    seen = set()
+    for j, u in enumerate(u_max):
+        if not math.isfinite(u):
+            continue
+        style = dict(LIMIT_STYLE)
+        if colors is not None:
+            style["color"] = colors[j]
+        key = (u, style["color"])
+        if key in seen:
+            continue
+        seen.add(key)
+        label = f"±ū = ±{u:g} N·m" if colors is None else f"±ū{j + 1} = ±{u:g} N·m"
+        ax.axhline(u, label=label, **style)
+        ax.axhline(-u, **style)
+
+
+def _note(ax: Axes, text: str, loc: str = "upper right") -> None:
+    x, ha = (0.98, "right") if "right" in loc else (0.02, "left")
+    y, va = (0.96, "top") if "upper" in loc else (0.04, "bottom")
+    ax.text(
+        x,
+        y,
+        text,
+        transform=ax.transAxes,
+        ha=ha,
+        va=va,
+        fontsize=8,
+        bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="0.7", alpha=0.9),
+    )
+
+
+def _error_norm(log: Log) -> np.ndarray:
+    return np.linalg.norm(np.asarray(log["e"]), axis=1)
+
+
+# --------------------------------------------------------------------------------------------
+# The paper's figures.
+
+
+def _plot_path(ax: Axes, log: Log) -> None:
+    x, xd = np.asarray(log["x"]), np.asarray(log["x_d"])
+    ax.plot(xd[:, 0], xd[:, 1], label="desired $X^d$", **DESIRED_STYLE)
+    ax.plot(x[:, 0], x[:, 1], label="end effector $X$", **ACTUAL_STYLE)
+    ax.plot(x[0, 0], x[0, 1], "o", color="C0", ms=5, label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title("end-effector path")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+
+
+def _plot_coordinate(ax: Axes, log: Log, k: int, name: str, *, legend: bool = True) -> None:
+    t = np.asarray(log["t"])
+    ax.plot(t, np.asarray(log["x_d"])[:, k], label=f"desired ${name}^d$", **DESIRED_STYLE)
+    ax.plot(t, np.asarray(log["x"])[:, k], label=f"${name}$", **ACTUAL_STYLE)
+    ax.set_ylabel(f"{name} [m]")
+    ax.grid(True, alpha=0.3)
+    if legend:
+        ax.legend(fontsize=8, loc="upper right")
+
+
+def fig_tracking(log: Log, title: str) -> Figure:
+    """The end-effector path (x, y) against the desired one, and x(t), y(t) (Figs. 1 and 3)."""
+    fig = _new_figure(12.0, 5.2)
+    axes = fig.subplot_mosaic([["path", "x"], ["path", "y"]], width_ratios=[1.0, 1.35])
+    _plot_path(axes["path"], log)
+    _plot_coordinate(axes["x"], log, 0, "x")
+    _plot_coordinate(axes["y"], log, 1, "y")
+    axes["x"].set_title("task coordinates against time")
+    axes["x"].sharex(axes["y"])
+    axes["x"].tick_params(labelbottom=False)
+    axes["y"].set_xlabel("t [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def _set_torque_ylim(
+    ax: Axes,
+    commanded: np.ndarray,
+    applied: np.ndarray,
+    u_max: Sequence[float],
+    what: str | None,
+) -> None:
+    """Clips an axis whose command is off scale (noting its peak unless ``what`` is None)."""
+    lim, peak = _torque_range(commanded, applied, u_max)
+    if lim is not None:
+        ax.set_ylim(-lim, lim)
+        if what is not None:
+            _note(ax, f"{what} off scale: peak |{what}| = {peak:.3g} N·m", "lower right")
+        return
+    finite_u = [u for u in u_max if math.isfinite(u)]
+    if finite_u:  # keep the ±ū lines clear of the frame
+        lo, hi = ax.get_ylim()
+        margin = 1.15 * max(finite_u)
+        ax.set_ylim(min(lo, -margin), max(hi, margin))
+
+
+def _plot_torque_axis(
+    ax: Axes,
+    t: np.ndarray,
+    commanded: np.ndarray,
+    applied: np.ndarray,
+    u: float,
+    joint: int,
+    *,
+    legend: bool = True,
+) -> None:
+    # Applied torque broad and pale, the command thin on top: both stay visible where equal.
+    ax.plot(t, applied, color="C0", lw=2.4, alpha=0.55, label=f"applied $\\tau_{joint}$")
+    ax.plot(t, commanded, color="C1", lw=0.9, label=f"commanded $\\tau^p_{joint}$")
+    _limit_lines(ax, [u])
+    _set_torque_ylim(ax, commanded, applied, [u], "$\\tau^p$" if legend else None)
+    ax.grid(True, alpha=0.3)
+    if legend:
+        ax.legend(fontsize=8, loc="upper right", ncols=3)
+
+
+def fig_torques(
+    log: Log, u_max: Sequence[float], title: str, *, zoom: float | None = 3.0
+) -> Figure:
+    """Commanded τᵖ and applied torque of each joint against time, with ±ū where finite.
+
+    The paper's Figs. 2 and 4. A commanded torque far beyond the limits is clipped on the axis,
+    and its peak is written there. With ``zoom`` [s] (and a run at least twice as long), a
+    second column shows the first ``zoom`` seconds, where saturation and chatter happen.
+    """
+    t = np.asarray(log["t"])
+    cmd, applied = np.asarray(log["tau_cmd"]), np.asarray(log["tau_applied"])
+    n = cmd.shape[1]
+    if len(u_max) != n:
+        raise ValueError(f"u_max has {len(u_max)} entries for {n} joints")
+    zoomed = zoom is not None and t.size > 1 and t[-1] >= 2 * zoom
+    fig = _new_figure(13.0 if zoomed else 11.0, 2.0 + 2.3 * n)
+    axes = fig.subplots(
+        n, 2 if zoomed else 1, squeeze=False, width_ratios=[2.2, 1.0] if zoomed else None
+    )
+    for j in range(n):
+        u = float(u_max[j])
+        ax = axes[j, 0]
+        _plot_torque_axis(ax, t, cmd[:, j], applied[:, j], u, j + 1)
+        ax.set_ylabel(f"joint {j + 1} torque [N·m]")
+        if zoomed:
+            first = t <= zoom + 1e-9
+            zax = axes[j, 1]
+            _plot_torque_axis(
+                zax, t[first], cmd[first, j], applied[first, j], u, j + 1, legend=False
+            )
+            zax.set_xlim(0.0, zoom)
+            zax.set_ylim(ax.get_ylim())
+    for ax in axes[:-1].flat:
+        ax.tick_params(labelbottom=False)
+    for ax in axes[1:, 0]:
+        ax.sharex(axes[0, 0])
+    axes[-1, 0].set_xlabel("t [s]")
+    if zoomed:
+        axes[0, 1].set_title(f"the first {zoom:g} s")
+        axes[-1, 1].set_xlabel("t [s]")
+    fig.suptitle(title)
+    return fig
+
+
+def fig_error_norms(logs: Mapping[str, Log], title: str = "Norms of the tracking errors") -> Figure:
+    """‖e(t)‖ of each labelled log on one log-scale axis (the paper's Fig. 5)."""
+    fig = _new_figure(10.0, 4.8)
+    ax = fig.subplots()
+    styles = ["-", "--", "-.", ":"]
+    for k, (label, log) in enumerate(logs.items()):
+        e = _error_norm(log)
+        ax.semilogy(log["t"], np.where(e > 0, e, np.nan), ls=styles[k % 4], lw=1.4, label=label)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("‖e(t)‖ [m]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=9, loc="best")
+    ax.set_title(title)
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# One run on one page.
+
+
+def _joint_colors(n: int) -> list[str]:
+    return [f"C{j % 10}" for j in range(n)]
+
+
+def _plot_torques_all(
+    ax: Axes, t: np.ndarray, tau: np.ndarray, ref: np.ndarray, u_max: Sequence[float], what: str
+) -> None:
+    colors = _joint_colors(tau.shape[1])
+    for j in range(tau.shape[1]):
+        ax.plot(t, tau[:, j], color=colors[j], lw=1.0, label=f"joint {j + 1}")
+    _limit_lines(ax, u_max, colors if len(set(u_max)) > 1 else None)
+    _set_torque_ylim(ax, tau, ref, u_max, what)
+    ax.set_ylabel("torque [N·m]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right", ncols=2)
+
+
+def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Figure:
+    """Every signal of one run on one page: tracking, torques and limits, ξ, δ̂, Θ̂, V, ‖e‖.
+
+    δ̂ is drawn against the true δ of ``scenario.actuator`` (zero before the fault's onset), Θ̂
+    against the true Θ of the scenario's robot.
+    """
+    from satfault_drake.robot import RobotModel
+
+    t = np.asarray(log["t"])
+    law = scenario.controller.law
+    fig = _new_figure(16.0, 12.0)
+    ax = fig.subplot_mosaic(
+        [
+            ["path", "x", "e"],
+            ["path", "y", "V"],
+            ["applied", "cmd", "xi"],
+            ["delta", "theta", "theta"],
+        ],
+        width_ratios=[1.0, 1.2, 1.2],
+    )
+    _plot_path(ax["path"], log)
+    _plot_coordinate(ax["x"], log, 0, "x")
+    _plot_coordinate(ax["y"], log, 1, "y")
+    ax["x"].set_title("task coordinates")
+    ax["y"].set_xlabel("t [s]")
+
+    e = _error_norm(log)
+    ax["e"].semilogy(t, np.where(e > 0, e, np.nan), color="C0", lw=1.2)
+    ax["e"].set_ylabel("‖e‖ [m]")
+    ax["e"].set_title("tracking error norm")
+    ax["e"].grid(True, which="both", alpha=0.3)
+    if t.size:
+        window = min(10.0, float(t[-1] - t[0]) / 3.0)
+        tail = t >= t[-1] - window - 1e-9
+        _note(
+            ax["e"],
+            f"final ‖e‖ = {e[-1]:.3g} m\n"
+            f"mean over the last {window:.3g} s = {e[tail].mean():.3g} m",
+        )
+
+    V = np.asarray(log["V"], dtype=float)
+    finite_V = V[np.isfinite(V)]
+    ax["V"].set_title("Lyapunov function V" + (" (Theorem 1)" if law == "proposed" else ""))
+    if finite_V.size and np.all(finite_V > 0):
+        ax["V"].semilogy(t, V, color="C4", lw=1.2)
+        ax["V"].set_ylabel("V (log scale)")
+    else:
+        ax["V"].plot(t, V, color="C4", lw=1.2)
+        ax["V"].set_ylabel("V")
+    if finite_V.size < V.size:
+        _note(ax["V"], f"V = inf or nan at {V.size - finite_V.size} samples (overflow)")
+    ax["V"].set_xlabel("t [s]")
+    ax["V"].grid(True, which="both", alpha=0.3)
+
+    u_max = list(scenario.actuator.u_max)
+    cmd, applied = np.asarray(log["tau_cmd"]), np.asarray(log["tau_applied"])
+    _plot_torques_all(ax["applied"], t, applied, applied, u_max, r"$\tau$")
+    ax["applied"].set_title(r"applied torque sat$((1 - \delta) \odot \tau^p)$")
+    _plot_torques_all(ax["cmd"], t, cmd, applied, u_max, r"$\tau^p$")
+    ax["cmd"].set_title(r"commanded torque $\tau^p$")
+
+    xi = np.asarray(log["xi"])
+    colors = _joint_colors(xi.shape[1])
+    for j in range(xi.shape[1]):
+        ax["xi"].plot(t, xi[:, j], color=colors[j], lw=1.0, label=f"$\\xi_{j + 1}$")
+    eq = {
+        "aux": " of the auxiliary filter (5)",
+        "proposed": " of the bumpless-transfer filter (15)",
+    }.get(law, "")
+    ax["xi"].set_title(f"filter state $\\xi${eq}")
+    ax["xi"].set_ylabel(r"$\xi$ [N·m·s]")
+    ax["xi"].grid(True, alpha=0.3)
+    ax["xi"].legend(fontsize=7, loc="upper right")
+    if law == "ideal":
+        _note(ax["xi"], "law (2) has no ξ (logged as 0)", "upper left")
+    elif law == "aux" and not np.any(xi):
+        _note(ax["xi"], "ξ stays 0: filter (5) holds ξ while ‖ξ‖ ≤ ν", "upper left")
+
+    delta_hat = np.asarray(log["delta_hat"])
+    onset = scenario.actuator.fault_onset
+    for j in range(delta_hat.shape[1]):
+        true = np.where(t >= onset, scenario.actuator.delta[j], 0.0)
+        ax["delta"].plot(
+            t, delta_hat[:, j], color=colors[j], lw=1.2, label=f"$\\hat\\delta_{j + 1}$"
+        )
+        ax["delta"].plot(t, true, color=colors[j], lw=1.0, ls="--", label=f"true $\\delta_{j + 1}$")
+    ax["delta"].set_title(r"fault estimate $\hat\delta$ (18) against the true $\delta$")
+    ax["delta"].set_ylabel("loss of effectiveness [–]")
+    ax["delta"].set_xlabel("t [s]")
+    ax["delta"].grid(True, alpha=0.3)
+    ax["delta"].legend(fontsize=7, loc="best", ncols=2)
+    if law != "proposed":
+        _note(
+            ax["delta"],
+            f"{LAW_NAMES.get(law, law)} has no $\\hat\\delta$ (logged as 0)",
+            "upper left",
+        )
+
+    theta_hat = np.asarray(log["theta_hat"])
+    theta_true = RobotModel(scenario.robot).theta_true
+    w = theta_hat.shape[1]
+    for k in range(w):
+        c = f"C{k % 10}"
+        ax["theta"].plot(t, theta_hat[:, k], color=c, lw=1.2, label=f"$\\hat\\Theta_{k + 1}$")
+        if k < len(theta_true):
+            ax["theta"].axhline(theta_true[k], color=c, lw=1.0, ls="--")
+    handles, labels = ax["theta"].get_legend_handles_labels()
+    handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0))
+    labels.append("true $\\Theta$ (dashed) =\n" + _fmt_vec([float(f"{v:.4g}") for v in theta_true]))
+    ax["theta"].legend(
+        handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
+    )
+    eq = "(19)" if law == "proposed" else "(2)"
+    ax["theta"].set_title(f"parameter estimate $\\hat\\Theta$ {eq} against the true $\\Theta$")
+    ax["theta"].set_ylabel(r"$\hat\Theta$ (SI units)")
+    ax["theta"].set_xlabel("t [s]")
+    ax["theta"].grid(True, alpha=0.3)
+
+    for name in ("applied", "cmd", "xi"):
+        ax[name].set_xlabel("t [s]")
+    heading = title or f"{scenario.name}: {scenario_caption(scenario)}"
+    if scenario.description and title is None:
+        heading += f"\n{scenario.description}"
+    fig.suptitle(heading)
+    return fig
+
+
+# --------------------------------------------------------------------------------------------
+# Block diagrams.
+
+
+class DiagramRenderError(RuntimeError):
+    """The block diagram could not be rendered (no graphviz ``dot``, or ``dot`` failed)."""
+
+
+# Drake names the graph, its clusters and its nodes after system ids, which depend on how many
+# systems the process has made before; they are renumbered in order of first appearance.
+_STRUCTURE_LINE = re.compile(r"^(?:digraph|subgraph)\b|^_?\w+(?::\w+)*\s*(?:\[|->)")
+_ID_TOKEN = re.compile(r"(?<![\w])(_|cluster|s)(\d+)")
+_DIGEST_COMMENT = "<!-- satfault: graphviz source sha256 {} -->"
+_DIGEST_RE = re.compile(rb"<!-- satfault: graphviz source sha256 ([0-9a-f]{64}) -->")
+_VERSION_RE = re.compile(rb"<!-- Generated by graphviz version ([^\n]*)")
+
+
+def _edge_key(line: str) -> tuple[object, ...]:
+    # Numbers compare as numbers (s9 before s10); the destination first, as Drake lists inputs.
+    src, _, dst = line.partition("->")
+    split = [
+        tuple(int(x) if x.isdigit() else x for x in re.split(r"(\d+)", part.strip()))
+        for part in (dst, src)
+    ]
+    return tuple(split)
+
+
+def normalize_graphviz(text: str) -> str:
+    """Drake's Graphviz text made reproducible: the same diagram gives the same text.
+
+    Drake names the graph, clusters and nodes after system ids (which count every system the
+    process made before) and lists the edges in the order of a map keyed by memory addresses.
+    The ids are renumbered 0, 1, ... by first appearance and each run of edges is sorted.
+    """
+    ids: dict[str, str] = {}
+
+    def renumber(m: re.Match[str]) -> str:
+        new = ids.setdefault(m.group(2), str(len(ids)))
+        return m.group(1) + new
+
+    lines: list[str] = []
+    edges: list[str] = []
+    for line in text.splitlines():
+        if _STRUCTURE_LINE.match(line):
+            line = _ID_TOKEN.sub(renumber, line)
+        line = line.rstrip()
+        if "->" in line and _STRUCTURE_LINE.match(line):
+            edges.append(line)
+            continue
+        lines.extend(sorted(edges, key=_edge_key))
+        edges = []
+        lines.append(line)
+    lines.extend(sorted(edges, key=_edge_key))
+    return "\n".join(lines) + "\n"
+
+
+def block_diagram_dot(scenario: Scenario) -> str:
+    """The Graphviz text of the diagram Drake builds for the scenario (depth 1), normalized."""
+    from satfault_drake.diagram import build_diagram
+
+    built = build_diagram(scenario)
+    return normalize_graphviz(built.diagram.GetGraphvizString(max_depth=1))
+
+
+def dot_program() -> str:
+    """The path of graphviz's ``dot``; raises :class:`DiagramRenderError` when it is missing."""
+    dot = shutil.which("dot")
+    if dot is None:
+        raise DiagramRenderError(
+            "the Graphviz program 'dot' is not on PATH; install Graphviz "
+            "(e.g. apt-get install graphviz) to render block diagrams"
+        )
+    return dot
+
+
+def render_svg(dot_source: str) -> bytes:
+    """Renders Graphviz text to SVG with ``dot``, with the source's sha256 in a comment.
+
+    The same source gives byte-identical SVG with the same graphviz version; the digest lets a
+    test tell a stale SVG from one rendered by another graphviz version.
+    """
+    dot = dot_program()
+    try:
+        proc = subprocess.run(
+            [dot, "-Tsvg"], input=dot_source.encode(), capture_output=True, timeout=120
+        )
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise DiagramRenderError(f"running {dot} failed: {e}") from None
+    if proc.returncode != 0 or not proc.stdout:
+        first = (proc.stderr.decode(errors="replace").strip().splitlines() or ["no output"])[0]
+        raise DiagramRenderError(f"dot -Tsvg failed (exit {proc.returncode}): {first}")
+    svg = proc.stdout
+    digest = _DIGEST_COMMENT.format(source_digest(dot_source)).encode()
+    head, sep, rest = svg.partition(b"\n")
+    if head.startswith(b"<?xml"):
+        return head + sep + digest + b"\n" + rest
+    return digest + b"\n" + svg
+
+
+def source_digest(dot_source: str) -> str:
+    """The sha256 of Graphviz text, as :func:`render_svg` records it."""
+    return hashlib.sha256(dot_source.encode()).hexdigest()
+
+
+def svg_source_digest(svg: bytes) -> str | None:
+    """The source digest recorded in an SVG by :func:`render_svg`, or None."""
+    m = _DIGEST_RE.search(svg)
+    return m.group(1).decode() if m else None
+
+
+def svg_graphviz_version(svg: bytes) -> str | None:
+    """The graphviz version that rendered an SVG, from its header comment, or None."""
+    m = _VERSION_RE.search(svg)
+    return m.group(1).decode().strip() if m else None
