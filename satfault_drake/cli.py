@@ -66,10 +66,12 @@ def _default_out_dir(name: str) -> Path:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from satfault_drake.scenario import load_scenario
+    from satfault_drake.scenario import condition_warnings, load_scenario
     from satfault_drake.simulate import run_simulation, write_run
 
     scenario = load_scenario(args.scenario, overrides=_parse_set(args.set))
+    for warning in condition_warnings(scenario):
+        print(f"satfault: warning: {warning}", file=sys.stderr)
     out = Path(args.out) if args.out else _default_out_dir(scenario.name)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not args.force:
         raise ScenarioError(
@@ -603,7 +605,73 @@ def make_parser() -> argparse.ArgumentParser:
     )
     diagram.add_argument("--force", action="store_true", help="replace an existing --out file")
     diagram.set_defaults(func=cmd_diagram)
+
+    from satfault_drake import golden as golden_defaults
+
+    gold = _subparser(
+        sub,
+        "golden",
+        "check the scenario files' runs against their golden logs, or regenerate them",
+        "Reruns each scenario and compares its log, downsampled to 0.1 s, with the stored "
+        "golden signal by signal, with the tolerances of satfault_drake/golden.py. Exit 1 when "
+        "a run differs. --update rewrites the goldens and prints what changed: a deliberate "
+        "act, never automatic.",
+        "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update",
+    )
+    gold.add_argument(
+        "names",
+        nargs="*",
+        metavar="NAME",
+        help="scenario names (default: every YAML file in --diagrams)",
+    )
+    gold.add_argument(
+        "--update", action="store_true", help="rerun and rewrite the goldens, printing what changed"
+    )
+    gold.add_argument(
+        "--diagrams",
+        default=str(golden_defaults.DIAGRAMS_DIR),
+        metavar="DIR",
+        help="folder of the scenario files (default: the repository's diagrams/)",
+    )
+    gold.add_argument(
+        "--golden-dir",
+        default=str(golden_defaults.GOLDEN_DIR),
+        metavar="DIR",
+        help="folder of the golden logs (default: the repository's tests/golden/)",
+    )
+    gold.set_defaults(func=cmd_golden)
     return parser
+
+
+def cmd_golden(args: argparse.Namespace) -> int:
+    from satfault_drake import golden
+    from satfault_drake.scenario import load_scenario
+    from satfault_drake.simulate import run_simulation
+
+    diagrams = Path(args.diagrams)
+    golden_dir = Path(args.golden_dir)
+    names = args.names or golden.scenario_names(diagrams)
+    for name in names:
+        if not (diagrams / f"{name}.yaml").is_file():
+            raise CliError(f"{name}: no scenario {diagrams / (name + '.yaml')}")
+    if args.update:
+        golden.update_goldens(names, diagrams, golden_dir)
+        print(f"goldens in {golden_dir}: {golden.total_size(golden_dir) / 1e3:.0f} kB in all")
+        return EXIT_OK
+    failed = []
+    for name in names:
+        if not golden.golden_path(name, golden_dir).is_file():
+            raise CliError(
+                f"{name}: no golden {golden.golden_path(name, golden_dir)}; "
+                "make it with satfault golden --update"
+            )
+        result = run_simulation(load_scenario(diagrams / f"{name}.yaml"))
+        passed, report = golden.check_golden(name, result.log, golden.load_golden(name, golden_dir))
+        print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}")
+        if not passed:
+            print(report)
+            failed.append(name)
+    return 1 if failed else EXIT_OK
 
 
 def _one_line(message: object) -> str:

@@ -185,6 +185,9 @@ def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
         raise FileExistsError(f"{out_dir}: exists and is not empty (use --force to replace it)")
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    tmp.chmod(0o777 & ~umask)  # mkdtemp makes it private; a run folder is an ordinary one
     try:
         np.savez(tmp / "log.npz", **result.log)
         summary = json.dumps(_json_safe(result.summary), indent=2, allow_nan=False)

@@ -262,3 +262,36 @@ def test_runs_are_deterministic_in_process_and_across_processes(tmp_path):
     for name in a:
         np.testing.assert_array_equal(p0[name], p1[name], err_msg=name)
         np.testing.assert_array_equal(p0[name], a[name], err_msg=name)
+
+
+def test_ctrl_c_leaves_a_complete_folder_or_none(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "satfault_drake.cli",
+            "run",
+            str(scenario_path("ideal")),
+            "--out",
+            str(out),
+        ],
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(8.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3, err
+    assert "Traceback" not in err
+    assert [p.name for p in tmp_path.iterdir()] in ([], ["run"])  # no temporary folder left
+    if out.exists():
+        assert sorted(p.name for p in out.iterdir()) == ["log.npz", "scenario.yaml", "summary.json"]
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "interrupted"
+        assert 0 < summary["t_end"] < 30
+        log = load_log(out)
+        assert log["t"][-1] <= summary["t_end"] + 1e-12

@@ -1,0 +1,51 @@
+"""Every scenario in diagrams/ against its golden log (tests/golden/NAME.npz).
+
+The golden is the run downsampled to 0.1 s; the per-signal tolerances, and how they were
+measured, are in satfault_drake/golden.py. Regenerate deliberately with
+`satfault golden --update`, which prints what changed.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from conftest import DIAGRAMS, paper_run
+
+from satfault_drake import golden, load_scenario
+from satfault_drake.simulate import run_simulation
+
+NAMES = golden.scenario_names(DIAGRAMS)
+
+
+def test_every_scenario_has_a_golden_and_they_are_small():
+    assert NAMES, "no scenario files found"
+    missing = [n for n in NAMES if not golden.golden_path(n).is_file()]
+    assert not missing, (
+        f"no golden for {missing}: run `satfault golden --update {' '.join(missing)}`"
+    )
+    assert golden.total_size() < 2e6
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_run_matches_its_golden(name):
+    passed, report = golden.check_golden(name, paper_run(name).log, golden.load_golden(name))
+    assert passed, report
+
+
+def test_a_small_change_in_a_block_fails_with_scenario_signal_and_time():
+    # K_s 5 -> 5.5 over the first 3 s of the Fig. 3 run must not pass as the golden.
+    name = "fig3_proposed_sat_fault"
+    scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides={"duration": 3.0})
+    reference = golden.load_golden(name)
+    stop = int(np.searchsorted(reference["t"], 3.0 + 1e-9))
+    short = {k: v[:stop] for k, v in reference.items()}
+    same = run_simulation(scenario).log
+    assert golden.check_golden(name, same, short)[0]
+    scenario.controller.gains.K_s = [5.5, 5.5]
+    changed = run_simulation(scenario).log
+    passed, report = golden.check_golden(name, changed, short)
+    assert not passed
+    assert f"scenario {name}" in report
+    assert re.search(r"^FAIL q\s.* at t = [0-9.]+ s", report, re.M), report
