@@ -11,6 +11,7 @@ Regenerating the goldens is a deliberate act (``satfault golden --update``, or
 
 from __future__ import annotations
 
+import os
 import tempfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -87,6 +88,9 @@ def save_golden(name: str, log: Mapping[str, np.ndarray], golden_dir: Path = GOL
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as f:
         np.savez_compressed(f, **downsample(log))
+    umask = os.umask(0)
+    os.umask(umask)
+    Path(f.name).chmod(0o666 & ~umask)  # an ordinary file, not the temporary file's 0600
     Path(f.name).replace(path)
     return path
 

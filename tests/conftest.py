@@ -72,7 +72,11 @@ def _shared_runs(tmp_path_factory, worker_id):
 
 
 def pytest_collection_modifyitems(config, items):
-    # The law-(6) run first, so that a worker starts on it at once.
+    # The tests of the law-(6) run go first and to one worker (xdist's loadgroup), so that it
+    # starts on that run at once while the other workers take the rest of the suite.
+    for item in items:
+        if "law6" in item.name:
+            item.add_marker(pytest.mark.xdist_group(SLOWEST_RUN))
     items.sort(key=lambda item: 0 if "law6" in item.name else 1)
 
 

@@ -60,7 +60,7 @@ def test_proposed_under_saturation_and_fault_tracks_within_limits():
     assert norm(log["xi"])[tail(log)].max() < 1e-6
 
 
-def test_proposed_under_saturation_and_fault_tracks_like_the_ideal_case():
+def test_proposed_tracks_like_the_ideal_case_unlike_law6():
     # Fig. 5: the tracking error under actuator problems is close to the ideal one.
     proposed = norm(paper_run("fig3_proposed_sat_fault").log["e"])
     ideal_log = paper_run("ideal").log

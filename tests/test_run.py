@@ -295,3 +295,32 @@ def test_ctrl_c_leaves_a_complete_folder_or_none(tmp_path):
         assert 0 < summary["t_end"] < 30
         log = load_log(out)
         assert log["t"][-1] <= summary["t_end"] + 1e-12
+
+
+def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
+    import io
+
+    from satfault_drake.simulate import _Progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    screen = Terminal()
+    monkeypatch.setattr(sys, "stderr", screen)
+    bar = _Progress(30.0)
+    bar.update(1.0)  # the first two seconds stay silent
+    assert screen.getvalue() == ""
+    bar._start -= 3.0
+    bar.update(15.0)
+    bar.close()
+    assert "t =   15.00 / 30 s" in screen.getvalue() and "#" * 15 in screen.getvalue()
+    monkeypatch.undo()
+    # Through the real command stderr is a pipe, not a terminal: no bar, only the result line.
+    result = satfault("run", scenario_path("ideal"), "--out", "quiet_run", "--set", "duration=0.3")
+    assert result.returncode == 0 and "\r" not in result.stderr and "[#" not in result.stderr
+    assert "ideal: completed" in result.stdout
+    quiet = satfault(
+        "run", scenario_path("ideal"), "--out", "quiet2", "--quiet", "--set", "duration=0.3"
+    )
+    assert quiet.returncode == 0 and quiet.stdout == "" and quiet.stderr == ""
