@@ -306,7 +306,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
         def isatty(self):
             return True
 
-    screen = Terminal()
+    screen, real_stderr = Terminal(), sys.stderr
     monkeypatch.setattr(sys, "stderr", screen)
     bar = _Progress(30.0)
     bar.update(1.0)  # the first two seconds stay silent
@@ -315,7 +315,7 @@ def test_progress_bar_only_on_a_terminal(monkeypatch, capsys):
     bar.update(15.0)
     bar.close()
     assert "t =   15.00 / 30 s" in screen.getvalue() and "#" * 15 in screen.getvalue()
-    monkeypatch.undo()
+    monkeypatch.setattr(sys, "stderr", real_stderr)
     # Through the real command stderr is a pipe, not a terminal: no bar, only the result line.
     result = satfault("run", scenario_path("ideal"), "--out", "quiet_run", "--set", "duration=0.3")
     assert result.returncode == 0 and "\r" not in result.stderr and "[#" not in result.stderr
