@@ -283,12 +283,6 @@ class RobotModel:
                 qr_ddot = qr_ddot + Jd.T @ y - J.T @ np.linalg.solve(A, (Jd @ J.T + J @ Jd.T) @ y)
         return dict(x=x, J=J, e=e, e_dot=e_dot, qr_dot=qr_dot, qr_ddot=qr_ddot, s=v - qr_dot)
 
-    def pseudo_inverse(self, J: np.ndarray) -> np.ndarray:
-        """J⁺ as the paper defines it."""
-        if J.shape[0] == J.shape[1]:
-            return np.linalg.inv(J)
-        return J.T @ np.linalg.inv(J @ J.T)
-
     # ---- dynamics -----------------------------------------------------------------------
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:

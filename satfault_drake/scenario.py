@@ -13,7 +13,6 @@ its full path in the file, the value given and what is allowed.
 
 # No `from __future__ import annotations` here: yaml_load_typed reads the fields' real types.
 
-import copy
 import dataclasses as dc
 import math
 import re
@@ -319,10 +318,6 @@ def _set_dotted(raw: dict, dotted: str, value: Any) -> None:
 def dump_scenario(scenario: Scenario) -> str:
     """The scenario as YAML, every field written out; loading it gives the same scenario."""
     return yaml_dump_typed(scenario)
-
-
-def copy_scenario(scenario: Scenario) -> Scenario:
-    return copy.deepcopy(scenario)
 
 
 # --------------------------------------------------------------------------------------------
