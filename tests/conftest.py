@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import fcntl
 import functools
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -22,6 +24,17 @@ ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 SLOWEST_RUN = "fig1_law6_saturation"
 _SHARED: Path | None = None
+
+
+def satfault(*args, cwd=None, env=None) -> subprocess.CompletedProcess:
+    """The real `satfault` command, run as a subprocess with its output captured."""
+    return subprocess.run(
+        [sys.executable, "-m", "satfault_drake.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+    )
 
 
 def scenario_path(name: str) -> Path:

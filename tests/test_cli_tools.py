@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DIAGRAMS, ROOT, scenario_path
+from conftest import DIAGRAMS, ROOT, satfault, scenario_path
 
 import satfault_drake
 from satfault_drake import cli, load_log, load_scenario
@@ -35,15 +35,6 @@ FAST = [
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 HAVE_DOT = shutil.which("dot") is not None
 needs_dot = pytest.mark.skipif(not HAVE_DOT, reason="graphviz `dot` is not installed")
-
-
-def satfault(*args, env=None):
-    return subprocess.run(
-        [sys.executable, "-m", "satfault_drake.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        env=env,
-    )
 
 
 def assert_one_line_error(stderr: str, *needles: str) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import scenario_path
+from conftest import satfault, scenario_path
 
 from satfault_drake import load_log, load_scenario, simulate
 from satfault_drake.cli import main
@@ -17,15 +17,6 @@ from satfault_drake.diagram import LOG_SIGNALS
 from satfault_drake.scenario import ScenarioError, condition_warnings
 
 SHORT = ["--set", "duration=0.5"]
-
-
-def satfault(*args, cwd=None):
-    return subprocess.run(
-        [sys.executable, "-m", "satfault_drake.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        cwd=cwd,
-    )
 
 
 def test_run_writes_the_log_format(tmp_path):
