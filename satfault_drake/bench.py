@@ -157,11 +157,23 @@ def count_callbacks(scenario: Any, duration: float = 0.2) -> dict[str, float]:
             if c_callers and c_callers[-1] is frame.f_back:
                 counts["calls"] += 1
 
+    simulate_module = sys.modules[run_simulation.__module__]
+    collect_log = simulate_module.collect_log
+
+    def collect_unprofiled(*args: Any) -> Any:  # the run's calls, not the log's collection
+        sys.setprofile(None)
+        try:
+            return collect_log(*args)
+        finally:
+            sys.setprofile(profile)
+
+    simulate_module.collect_log = collect_unprofiled
     sys.setprofile(profile)
     try:
         result = run_simulation(short, built=built, warnings=[])
     finally:
         sys.setprofile(None)
+        simulate_module.collect_log = collect_log
     stats = result.summary["stats"]
     evaluations = max(1, stats["num_derivative_evaluations"] or 0)
     updates = max(1, stats["num_discrete_updates"] or 0)

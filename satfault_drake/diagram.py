@@ -69,9 +69,10 @@ from satfault_drake.systems import (
     task_error,
     task_space_reference,
 )
-from satfault_drake.systems.block import Block, sample_period
+from satfault_drake.systems.block import Block, State, sample_period
+from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
-from satfault_drake.systems.fused import fused_system
+from satfault_drake.systems.fused import Readout, fused_system
 
 
 @dc.dataclass(frozen=True)
@@ -128,6 +129,8 @@ class BuiltDiagram:
     # One logger per logged port; "state" holds (q, v), the others one signal each.
     loggers: dict[str, VectorLogSink]
     build_s: float
+    # backend fused: the signals the fused controller computes, from its logged inputs
+    readout: Readout | None = None
 
 
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
@@ -143,6 +146,10 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.plant_time_step)
     plant.set_name("plant")
+    if scenario.robot.plant_time_step > 0:  # a discrete plant: its step is a discrete update,
+        # computed with the blocks' at the same instant from the same state, and its outputs
+        # are its state's (not samples of the last step's)
+        plant.SetUseSampledOutputPorts(False)
     add_robot(plant, scenario.robot)
     plant.Finalize()
     plant.SetDefaultPositions(np.asarray(scenario.initial.q, dtype=float))
@@ -160,16 +167,24 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     owners: dict[str, object] = {}  # each block's name -> the system carrying its ports
 
     def add(block: Block) -> None:
-        system = builder.AddSystem(build(block, backend))
+        system = builder.AddSystem(build(block, backend, continuous))
         systems[block.name] = blocks[block.name] = owners[block.name] = system
 
     device = [m for key, ms in DEVICE.items() if getattr(scenario, key) is not None for m in ms]
     declared = [declare(module) for module in (*law.blocks, *device)]
+    # Whether the diagram has continuous state (a continuous plant or a continuous block's):
+    # without any, the symbolic systems need no constant state and nothing is integrated.
+    continuous = scenario.robot.plant_time_step == 0 or any(
+        isinstance(b.state, State) and b.state.period is None for b in (*declared, declare(MONITOR))
+    )
+    readout = None
     if backend == "fused":  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
         apart = [b for b in declared if period is not None and b.name == "actuator"]
         fused = [*(b for b in declared if b not in apart), declare(MONITOR)]
-        system = builder.AddSystem(fused_system(fused, law.sources, period))
+        controller = fused_system(fused, law.sources, period, continuous)
+        readout = controller.readout
+        system = builder.AddSystem(controller.system)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system
         owners.update({b.name: system for b in fused})
         declared = apart
@@ -188,13 +203,19 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         return found[0] if found else None
 
     feeds: dict[tuple[str, str], OutputPort] = {}
-    if period is not None:  # the sampled command reaches the actuator through a hold
-        zoh = systems["zero_order_hold"] = builder.AddSystem(ZeroOrderHold(period, robot.n))
-        zoh.set_name("zero_order_hold")
-        builder.Connect(signal("tau_cmd"), zoh.get_input_port())
-        feeds["actuator", "tau_cmd"] = zoh.get_output_port()
+    if period is not None:  # the sampled command reaches the actuator through a hold; a
+        # discrete plant stepping at the period is that hold itself (it reads its actuation at
+        # each step and keeps it over the step: a hold before it would delay the command by a
+        # period more)
+        held = signal("tau_cmd")
+        if scenario.robot.plant_time_step != period:
+            zoh = systems["zero_order_hold"] = builder.AddSystem(ZeroOrderHold(period, robot.n))
+            zoh.set_name("zero_order_hold")
+            builder.Connect(held, zoh.get_input_port())
+            held = zoh.get_output_port()
+        feeds["actuator", "tau_cmd"] = held
         if "actuation" in systems:  # the held command, delayed and quantized
-            feeds["actuation", "tau_held"] = zoh.get_output_port()
+            feeds["actuation", "tau_held"] = held
             feeds["actuator", "tau_cmd"] = systems["actuation"].GetOutputPort("tau_sent")
     _connect_actuation(builder, plant, signal("tau_applied"))
     if backend != "fused":
@@ -220,7 +241,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     # Loggers on a fixed publish period; laws without ξ or δ̂ log zeros there.
     logged = {}
     for name in ("xi", "delta_hat"):
-        if signal(name) is None:
+        if signal(name) is None and readout is None:  # (fused: zeros in the log's collection)
             source = builder.AddSystem(ConstantVectorSource(np.zeros(robot.n)))
             source.set_name(f"no_{name}")
             logged[name] = source.get_output_port()
@@ -228,8 +249,14 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     if "task_error" in systems:  # the true x and e, not the controller's measured ones
         logged["x"] = systems["task_error"].GetOutputPort("x_true")
         logged["e"] = systems["task_error"].GetOutputPort("e_true")
-    for name in ("state", *LOG_SIGNALS[2:]):
-        logger = LogVectorOutput(logged.get(name) or signal(name), builder, scenario.log_period)
+    if readout is not None:  # the fused controller's inputs; its signals come from them
+        logged[FUSED_INPUTS] = systems[FUSED_NAME].GetOutputPort(FUSED_INPUTS)
+    for name in ("state", *LOG_SIGNALS[2:], *([FUSED_INPUTS] if readout else [])):
+        port = logged.get(name) or signal(name)
+        if readout is not None and name != FUSED_INPUTS:
+            if name == "state" or port is None or port.get_system().get_name() == FUSED_NAME:
+                continue  # computed by the readout from the logged inputs (the state in them)
+        logger = LogVectorOutput(port, builder, scenario.log_period)
         logger.set_name(f"log_{name}")
         loggers[name] = logger
 
@@ -244,6 +271,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         owners=owners,
         loggers=loggers,
         build_s=time.perf_counter() - start,
+        readout=readout,
     )
 
 

@@ -22,7 +22,13 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from satfault_drake.checks import pre_run_warnings
-from satfault_drake.diagram import LOG_SIGNALS, BuiltDiagram, build_diagram
+from satfault_drake.diagram import (
+    FUSED_INPUTS,
+    FUSED_NAME,
+    LOG_SIGNALS,
+    BuiltDiagram,
+    build_diagram,
+)
 from satfault_drake.files import (
     RUN_FOLDER_FILES,
     ProgressBar,
@@ -138,6 +144,13 @@ def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]
         if t is None:
             t = log.sample_times().copy()
         data[name] = log.data().T.copy()
+    if built.readout is not None:  # the fused controller's signals, from its logged inputs
+        inputs = data.pop(FUSED_INPUTS)
+        data["state"] = built.readout.input_of("state", inputs)
+        signals = built.readout.over(t, inputs)
+        data.update({k: v for k, v in signals.items() if k in LOG_SIGNALS and k not in data})
+        for name in ("xi", "delta_hat"):  # the laws without them log zeros
+            data.setdefault(name, np.zeros((len(t), n)))
     state = data.pop("state")
     out = {"t": t, "q": state[:, :n], "v": state[:, n:]}
     out.update(data)
@@ -215,15 +228,17 @@ def run_simulation(
         try:
             simulator.Initialize()
             simulator.AdvanceTo(duration)
+            if guard.status == "completed":  # the steps since the last full check
+                guard.check_all(context)
         except KeyboardInterrupt:
             guard.status, guard.reason = "interrupted", "interrupted by the user"
         except Exception as e:  # the integrator's, or a block's (e.g. a singular matrix)
             guard.fail(e, context.get_time())
         status, reason = guard.status, guard.reason
-        wall_s = time.perf_counter() - start
         if bar is not None:
             bar.close()
         log = collect_log(built, context)
+        wall_s = time.perf_counter() - start  # the log's collection included (a readout's)
         run_metrics = metrics(log, duration)
     summary = {
         "scenario": scenario.name,
@@ -353,15 +368,21 @@ def wall_time_cap(scenario: Scenario) -> float:
     return 60.0 + lim.wall_time_per_second * scenario.duration
 
 
+# The run guard's full check runs at least once per this many steps (and per log period).
+FULL_CHECK_STEPS = 100
+
+
 class _RunGuard:
     """Watches a run after every step; says why it must stop (or None).
 
-    Checked at every step: non-finite values of the diagram's state, the bound of
-    ``scenario.limits`` on |q̇| (one numpy test of the whole continuous state), the estimates Θ̂,
-    ξ and δ̂ read from their blocks' output ports (so the check is the same for both backends
-    and both time models), and the wall clock. The Jacobian's condition number is checked at
-    most once per log period of simulated time (it is read from the reference block's cached
-    J, so the check costs no extra kinematics).
+    Checked at every step: the step's length (a run whose steps stay below the floor is
+    stalled). Checked once per log period of simulated time, and at least every
+    :data:`FULL_CHECK_STEPS` steps (and once more at the end): non-finite values of the plant's
+    and the diagram's state, the bound of ``scenario.limits`` on |q̇|, the estimates Θ̂, ξ and
+    δ̂ read from their blocks' output ports (so the check is the same for every backend and
+    both time models), the Jacobian's condition number (the reference block's cached J, or the
+    fused controller's readout), and the wall clock. A per-step check of all of it cost 13-19 %
+    of a run's wall time (README, Performance).
     """
 
     def __init__(self, built: BuiltDiagram, root_context: Any) -> None:
@@ -397,10 +418,19 @@ class _RunGuard:
                 context = block.GetMyContextFromRoot(root_context)
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
-        ref: Any = built.owners["task_space_reference"]
-        self._J_port = ref.GetOutputPort("J")
-        self._ref_context = ref.GetMyContextFromRoot(root_context)
-        self._next_condition_check = 0.0
+        if built.readout is not None:  # the fused controller: J from its readout
+            fused: Any = built.systems[FUSED_NAME]
+            inputs, fused_context = (
+                fused.GetOutputPort(FUSED_INPUTS),
+                fused.GetMyContextFromRoot(root_context),
+            )
+            readout = built.readout
+            self._J = lambda t: readout.at(t, inputs.Eval(fused_context))["J"]
+        else:
+            ref: Any = built.owners["task_space_reference"]
+            J_port, ref_context = ref.GetOutputPort("J"), ref.GetMyContextFromRoot(root_context)
+            self._J = lambda t: J_port.Eval(ref_context)
+        self._next_full, self._steps = -math.inf, 0
         self._period = built.scenario.log_period
         self._deadline = math.inf
         self._cap = wall_time_cap(built.scenario)
@@ -447,8 +477,22 @@ class _RunGuard:
 
     def check(self, root_context: Any) -> str | None:
         t = root_context.get_time()
+        if self._stall_floor > 0 and self._stalled(t) is not None:
+            return self.reason
+        self._steps += 1
+        if t < self._next_full and self._steps < FULL_CHECK_STEPS:
+            return None
+        return self.check_all(root_context)
+
+    def check_all(self, root_context: Any) -> str | None:
+        """Every check but the stall's (see the class docstring)."""
+        t = root_context.get_time()
+        self._steps, self._next_full = 0, t + self._period
         state = root_context.get_continuous_state_vector().CopyToVector()
         if not (np.abs(state) <= self._bound).all():
+            return self._diagnose(state)
+        x = self._plant.GetPositionsAndVelocities(self._plant_context)  # a discrete plant's too
+        if not (np.isfinite(x).all() and (np.abs(x[self._n :]) <= self._lim.max_velocity).all()):
             return self._diagnose(state)
         for label, system, port, context, limit in self._estimates:
             values = port.Eval(context)
@@ -460,12 +504,9 @@ class _RunGuard:
                     f"|{label}| entry {np.abs(values).max():.3g} above limits.max_estimate = "
                     f"{limit:g}",
                 )
-        if t >= self._next_condition_check:
-            stop = self._check_condition(t)
-            if stop is not None:
-                return stop
-        if self._stall_floor > 0 and self._stalled(t) is not None:
-            return self.reason
+        stop = self._check_condition(t)
+        if stop is not None:
+            return stop
         if time.perf_counter() > self._deadline:
             if math.isfinite(self._lim.max_wall_time):
                 why = f"limits.max_wall_time = {self._lim.max_wall_time:g} s reached"
@@ -495,8 +536,7 @@ class _RunGuard:
 
     def _check_condition(self, t: float) -> str | None:
         """Stops the run near a singular configuration (unless the reference is damped)."""
-        self._next_condition_check = t + self._period
-        J = self._J_port.Eval(self._ref_context).reshape(self._p, self._n)
+        J = np.asarray(self._J(t)).reshape(self._p, self._n)
         cond = condition_number(J) if np.all(np.isfinite(J)) else math.inf
         self.max_condition = max(self.max_condition, cond)
         if cond <= self._lim.max_jacobian_condition or self._damped:

@@ -8,6 +8,7 @@ tolerances (golden.py), as the python and symbolic backends are (test_backends.p
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from conftest import BACKEND_CASES, assert_backends_agree, scenario_path
 from pydrake.systems.framework import Diagram
@@ -45,8 +46,20 @@ def test_fused_controller_is_one_system_wired_by_the_blocks_port_names(name):
             port = system.get_output_port(k)
             if twin.HasOutputPort(port.get_name()):
                 assert twin.GetOutputPort(port.get_name()).size() == port.size()
-    for port in ("theta_hat", "J", "s", "tau_cmd"):
+    # the loop's and the run guard's ports; every other signal comes from the readout
+    for port in ("theta_hat", "tau_cmd" if sampled else "tau_applied", "fused_inputs"):
         assert controller.HasOutputPort(port)
+    assert not controller.HasOutputPort("J")
+    readout = dict(fused.readout.signals)
+    sizes = {
+        system.get_output_port(k).get_name(): system.get_output_port(k).size()
+        for system in composed.owners.values()
+        for k in range(system.num_output_ports())
+    }
+    for port in ("J", "s", "V", "x", "e", "theta_hat"):
+        assert readout[port] == sizes[port]
+    # logged: the controller's inputs alone (and the actuator's output when it is apart)
+    assert set(fused.loggers) == {"fused_inputs"} | ({"tau_applied"} if sampled else set())
     # fewer systems for the framework to evaluate and invalidate
     assert _leaf_systems(fused.diagram) < _leaf_systems(composed.diagram)
 
@@ -55,6 +68,35 @@ def _leaf_systems(system) -> int:  # noqa: ANN001
     if not isinstance(system, Diagram):
         return 1
     return sum(_leaf_systems(s) for s in system.GetSystems())
+
+
+def test_a_discrete_plant_at_the_period_makes_the_sampled_loop_discrete():
+    """Plant at the controller's period: nothing is integrated (no constant state in the
+    symbolic systems), the plant holds the command over its step (no hold before it), and
+    the fused controller gives the composed diagram's log."""
+    over = {"robot.plant_time_step": 0.001, "duration": 0.3}
+    logs = {}
+    for backend in ("symbolic", "fused"):
+        scenario = load_scenario(
+            scenario_path("fig3_proposed_sat_fault_1khz"), overrides={**over, "backend": backend}
+        )
+        built = build_diagram(scenario)
+        assert built.diagram.CreateDefaultContext().num_continuous_states() == 0
+        assert "zero_order_hold" not in built.systems
+        result = run_simulation(scenario, built=built, warnings=[])
+        assert result.summary["stats"]["num_derivative_evaluations"] == 0
+        assert result.summary["status"] == "completed"
+        logs[backend] = result.log
+    for name in ("q", "v", "tau_cmd", "tau_applied", "theta_hat", "V"):
+        np.testing.assert_allclose(logs["fused"][name], logs["symbolic"][name], rtol=1e-9,
+                                   atol=1e-9, err_msg=name)  # fmt: skip
+    # the command is held by the plant: tau_applied at a sample is the actuator's output of
+    # the command computed from that sample's state
+    np.testing.assert_allclose(
+        logs["fused"]["tau_applied"],
+        np.clip((1 - np.array([0.2, 0.3])) * logs["fused"]["tau_cmd"], -25, 25),
+        atol=1e-9,
+    )
 
 
 def test_fused_makes_no_python_calls_per_evaluation():

@@ -314,7 +314,12 @@ def test_the_estimate_limit_holds_in_the_sampled_model_with_either_backend(tmp_p
     )
     summary, log = _check_stopped(proc, out, "diverged")
     assert "theta_hat" in summary["reason"]
-    assert np.abs(log["theta_hat"]).max() <= 50
+    # stopped at the first full check after the crossing: within one log period of it, so
+    # at most the log's last sample is above the bound
+    above = np.flatnonzero(np.abs(log["theta_hat"]).max(axis=1) > 50)
+    assert above.size == 0 or above[0] >= len(log["t"]) - 1
+    below = log["t"][np.abs(log["theta_hat"]).max(axis=1) <= 50]
+    assert summary["t_end"] - below[-1] <= 0.01 + 1e-9  # the scenario's log period
 
 
 def test_an_early_fault_onset_adds_one_discrete_update_not_one_per_onset_period():

@@ -12,8 +12,12 @@ from satfault_drake.systems.symbolic import symbolic_system
 BACKENDS = {"python": python_system, "symbolic": symbolic_system}
 
 
-def build(block: Block, backend: str = "symbolic") -> System:
-    """The block as a Python LeafSystem (``python``) or as C++ systems (``symbolic``)."""
+def build(block: Block, backend: str = "symbolic", continuous: bool = True) -> System:
+    """The block as a Python LeafSystem (``python``) or as C++ systems (``symbolic``);
+    ``continuous``: whether the diagram it goes into has continuous state (the symbolic
+    systems then carry a constant one, see systems/symbolic.py)."""
     # The fused backend fuses the controller's blocks (systems/fused.py); a block it leaves
     # apart is a symbolic one.
-    return BACKENDS.get(backend, symbolic_system)(block)
+    if backend == "python":
+        return python_system(block)
+    return symbolic_system(block, continuous)

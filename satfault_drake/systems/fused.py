@@ -35,7 +35,9 @@ from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
     Demultiplexer,
+    Integrator,
     Multiplexer,
+    PassThrough,
     SymbolicVectorSystem,
     ZeroOrderHold,
 )
@@ -44,6 +46,13 @@ from satfault_drake.ops import StagedOps, as_expression, expressions
 from satfault_drake.systems.block import Block, State, Switch
 
 NAME = "fused_controller"
+INPUTS = "fused_inputs"  # the output port the log samples (the controller's inputs)
+# A shared value read at k places is written into its readers when (k - 1) copies of its
+# expression are at most this many characters: its evaluation repeated costs less than the
+# variable it would otherwise be, copied into each later system's environment at every
+# evaluation (fig3, fused, one CalcTimeDerivatives: 44.8 µs with no repeat allowed, 38.1 µs at
+# 400, 37.9 µs at 800; README, Performance).
+INLINE_CHARS = 400
 _SIMPLE = (sym.ExpressionKind.Var, sym.ExpressionKind.Constant)
 
 
@@ -57,23 +66,87 @@ class _Memory:
 
 
 def fused_system(
-    blocks: list[Block], sources: dict[str, str], period: float | None = None
-) -> Diagram:
+    blocks: list[Block],
+    sources: dict[str, str],
+    period: float | None = None,
+    continuous: bool = True,
+) -> FusedController:
     """The blocks as one fused controller (see the module docstring).
 
     ``blocks`` are the declared blocks to fuse (any order), ``sources`` the law's
     "block.port" sources of the signals that are not one output port of their name
     (``satfault_drake.diagram.LAWS``), ``period`` the sampled time model's period (None:
-    continuous). Inputs the blocks do not produce (the plant's ``state``) are the diagram's
-    input ports; every block output, state port, and source-named signal is an output port.
+    continuous), ``continuous`` whether the diagram it goes into has continuous state (a
+    continuous plant; without it the systems need no constant state). Inputs the blocks do not
+    produce (the plant's ``state``) are the system's input ports; its outputs are what the
+    loop and the run guard read (the actuation, the estimators' states) and ``fused_inputs``,
+    for the log; the readout gives every other signal from that.
     """
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
-        return _Fusion(blocks, sources, period).build()
+        return _Fusion(blocks, sources, period, continuous or period is None).build()
+
+
+class Readout:
+    """Every signal the fused blocks export, computed from the controller's inputs (the
+    ``fused_inputs`` port: the plant's state, the memory, the flags) at one time, in a Diagram
+    of its own; the same expressions as the controller's, so the same values."""
+
+    def __init__(
+        self, diagram: Diagram, signals: list[tuple[str, int]], inputs: list[tuple[str, int]]
+    ) -> None:
+        self.diagram = diagram
+        self.signals = signals  # (port name, size), in output order
+        self.inputs = inputs  # the layout of fused_inputs: (name, size), in order
+        self._context = diagram.CreateDefaultContext()
+        self._input = diagram.get_input_port(0)
+        self._output = diagram.get_output_port(0)
+
+    def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        """The signals at time ``t`` from the ``fused_inputs`` vector ``inputs``."""
+        self._context.SetTime(t)
+        self._input.FixValue(self._context, np.asarray(inputs, dtype=float))
+        return self._split(np.array(self._output.Eval(self._context)))
+
+    def over(self, t: np.ndarray, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        """The signals at each sample: ``t`` (k,) and ``inputs`` (k, m); each (k, size)."""
+        rows = np.empty((len(t), sum(size for _, size in self.signals)))
+        for i, (ti, ui) in enumerate(zip(t, inputs, strict=True)):
+            self._context.SetTime(float(ti))
+            self._input.FixValue(self._context, ui)
+            rows[i] = self._output.Eval(self._context)
+        return self._split(rows, axis=1)
+
+    def input_of(self, name: str, inputs: np.ndarray) -> np.ndarray:
+        """The entries of one input (``state``...) in ``fused_inputs`` samples (k, m)."""
+        k = 0
+        for key, size in self.inputs:
+            if key == name:
+                return inputs[:, k : k + size]
+            k += size
+        raise KeyError(name)
+
+    def _split(self, values: np.ndarray, axis: int = 0) -> dict[str, np.ndarray]:
+        out, k = {}, 0
+        for name, size in self.signals:
+            out[name] = values[k : k + size] if axis == 0 else values[:, k : k + size]
+            k += size
+        return out
+
+
+@dc.dataclass
+class FusedController:
+    """The fused controller: the system the diagram runs, and the readout of its signals."""
+
+    system: Diagram
+    readout: Readout
 
 
 class _Fusion:
-    def __init__(self, blocks: list[Block], sources: dict[str, str], period: float | None):
+    def __init__(
+        self, blocks: list[Block], sources: dict[str, str], period: float | None, continuous: bool
+    ):
         self.blocks, self.sources, self.period = list(blocks), dict(sources), period
+        self.continuous = continuous
         self.ops = StagedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -131,39 +204,9 @@ class _Fusion:
             if isinstance(block.state, State):
                 self.rates[block.name] = np.asarray(rate, dtype=object).ravel()
 
-    # ---- levels ------------------------------------------------------------------------
-
-    def _levels(self, finals: list[np.ndarray], available: set[int]) -> list[list[int]]:
-        """The stages the ``finals`` need, grouped by depth (indices into ops.stages); a
-        stage whose variables are ``available`` (ids) is not recomputed."""
-        stages = self.ops.stages
-        owner = {}  # stage variable -> stage index
-        for k, (variables, _) in enumerate(stages):
-            for v in variables:
-                owner[v.get_id()] = k
-        reads = [
-            {owner[v.get_id()] for e in exprs for v in e.GetVariables() if v.get_id() in owner}
-            for _, exprs in stages
-        ]
-        depth: dict[int, int] = {}
-        for k in range(len(stages)):  # a stage reads only earlier stages
-            depth[k] = 1 + max((depth[j] for j in reads[k]), default=0)
-        needed: set[int] = set()
-        todo = [owner[v.get_id()] for f in finals for e in f for v in e.GetVariables()
-                if v.get_id() in owner]  # fmt: skip
-        while todo:
-            k = todo.pop()
-            if stages[k][0][0].get_id() in available:
-                continue
-            if k not in needed:
-                needed.add(k)
-                todo.extend(reads[k])
-        top = max((depth[k] for k in needed), default=0)
-        return [sorted(k for k in needed if depth[k] == d) for d in range(1, top + 1)]
-
     # ---- build -------------------------------------------------------------------------
 
-    def build(self) -> Diagram:
+    def build(self) -> FusedController:
         self._compose()
         sampled = self.period is not None
         memory_vars = [v for m in self.memory for v in m.variables]
@@ -174,17 +217,13 @@ class _Fusion:
             if self.memory
             else np.zeros(0, dtype=object)
         )
+        nxt = []
         if sampled:  # the next samples: x + T ẋ (projected), and the command to hold
-            nxt = []
             for m in self.memory:
                 x = expressions(m.variables) + m.x0
                 step = x + self.period * self.rates[m.block.name]
                 post = m.block.state.post_update
                 nxt.append((post(self.ops, step) if post else step) - m.x0)
-            hot = [np.concatenate(nxt + [self._find("tau_cmd")])] if nxt else []
-        else:
-            hot = [rate] + ([self._find("tau_applied")] if "tau_applied" in dict(outputs) else [])
-        readout = np.concatenate([e for _, e in outputs])
 
         builder = DiagramBuilder()
         first = [v for name in sorted(self.inputs) for v in _vars(self.inputs[name])]
@@ -196,60 +235,36 @@ class _Fusion:
             sizes.append(len(flag_vars))
         mux = builder.AddSystem(Multiplexer(input_sizes=sizes))
         mux.set_name(f"{NAME}_inputs")
-        source, carried = self._chain(builder, "level", hot, mux.get_output_port(0), first)
-        # The readout (the log's samples only) reads the hot chain's last output and the
-        # inputs, and computes in a chain of its own the stages the hot chain did not carry.
-        both = builder.AddSystem(Multiplexer(input_sizes=[len(carried), len(first)]))
-        both.set_name(f"{NAME}_readout_inputs")
-        builder.Connect(source, both.get_input_port(0))
-        builder.Connect(mux.get_output_port(0), both.get_input_port(1))
-        read_source, read_carried = self._chain(
-            builder, "readout_level", [readout], both.get_output_port(0),
-            _unique(list(carried) + list(first)),
-        )  # fmt: skip
-        read = _svs(f"{NAME}_readout", read_carried, list(readout), self.t)
-        builder.AddSystem(read)
-        builder.Connect(read_source, read.get_input_port())
-        demux = builder.AddSystem(Demultiplexer([e.size for _, e in outputs]))
-        demux.set_name(f"{NAME}_signals")
-        builder.Connect(read.get_output_port(), demux.get_input_port(0))
-        exported = {}
-        for k, (name, _) in enumerate(outputs):
-            exported[name] = demux.get_output_port(k)
-
+        # What the log samples is the controller's inputs (plant state, memory, flags): every
+        # other signal is a function of them, computed after the run by the readout.
+        exported = {INPUTS: mux.get_output_port(0)}
+        m = len(memory_vars)
+        if sampled:  # the next samples and the command the diagram's hold samples
+            finals = list(np.concatenate(nxt + [self._find("tau_cmd")])) if m else []
+            names = ["memory_next", "tau_cmd"]
+        else:  # the memory's rate and the actuation
+            finals = [*rate, *self._find("tau_applied")]
+            names = ["memory_rate", "tau_applied"]
+        finals = [as_expression(e) for e in finals]
         memory_port = None
-        if memory_vars and not sampled:
-            z = np.array(memory_vars)
-            x_all = np.concatenate([expressions(m.variables) for m in self.memory])
-            own = {v.get_id() for v in memory_vars}  # read from its state, not its input
-            held_inputs = _unique(carried, own)
-            held = SymbolicVectorSystem(
-                time=self.t, state=z, input=np.array(held_inputs), dynamics=rate, output=x_all
+        if finals:
+            port = self._chain(
+                builder, "hot", finals, mux.get_output_port(0), first, self.continuous
             )
-            held.set_name(f"{NAME}_memory")
-            builder.AddSystem(held)
-            builder.Connect(source, held.get_input_port())
-            memory_port = held.get_output_port()
-        if "tau_applied" in exported and not sampled:
-            act = _svs(f"{NAME}_actuation", carried, list(self._find("tau_applied")), self.t)
-            builder.AddSystem(act)
-            builder.Connect(source, act.get_input_port())
-            exported["tau_applied"] = act.get_output_port()
-        if sampled and hot:  # the next samples, and the command the diagram's hold samples
-            m = len(memory_vars)
-            nxt_system = _svs(f"{NAME}_next", carried, list(hot[0]), self.t)
-            builder.AddSystem(nxt_system)
-            builder.Connect(source, nxt_system.get_input_port())
-            split = builder.AddSystem(Demultiplexer([m, hot[0].size - m]))
-            split.set_name(f"{NAME}_next_split")
-            builder.Connect(nxt_system.get_output_port(), split.get_input_port(0))
-            hold = builder.AddSystem(ZeroOrderHold(self.period, m, offset_sec=0.0))
-            hold.set_name(f"{NAME}_hold")
-            builder.Connect(split.get_output_port(0), hold.get_input_port())
-            memory_port = hold.get_output_port()
-            exported["tau_cmd"] = split.get_output_port(1)
+            split = builder.AddSystem(Demultiplexer([m, len(finals) - m]))
+            split.set_name(f"{NAME}_hot_split")
+            builder.Connect(port, split.get_input_port(0))
+            exported[names[1]] = split.get_output_port(1)
+            if m and sampled:  # the estimators' next values, held until the next sample
+                memory = builder.AddSystem(ZeroOrderHold(self.period, m, offset_sec=0.0))
+            elif m:  # z' = rate
+                memory = builder.AddSystem(Integrator(m))
+            if m:
+                memory.set_name(f"{NAME}_memory")
+                builder.Connect(split.get_output_port(0), memory.get_input_port())
+                memory_port = memory.get_output_port()
         if memory_port is not None:  # the state ports from the memory itself (the run guard
-            # reads them at every step)
+            # reads them)
             sizes = [m.x0.size for m in self.memory]
             x0_all = np.concatenate([m.x0 for m in self.memory])
             x0 = builder.AddSystem(ConstantVectorSource(x0_all))
@@ -290,28 +305,102 @@ class _Fusion:
             builder.ExportOutput(port_, name)
         diagram = builder.Build()
         diagram.set_name(NAME)
-        return diagram
+        return FusedController(diagram, self._readout(outputs, first))
+
+    def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
+        """Every signal from the controller's inputs, as a Diagram of its own (never
+        integrated, so its systems are stateless)."""
+        builder = DiagramBuilder()
+        entry = builder.AddSystem(PassThrough(len(first)))
+        entry.set_name(f"{NAME}_readout_inputs")
+        values = np.concatenate([e for _, e in outputs])
+        values = [as_expression(e) for e in values]
+        port = self._chain(builder, "readout", values, entry.get_output_port(), first, False)
+        builder.ExportInput(entry.get_input_port(), INPUTS)
+        builder.ExportOutput(port, "signals")
+        diagram = builder.Build()
+        diagram.set_name(f"{NAME}_readout")
+        layout = [(name, self.inputs[name].size) for name in sorted(self.inputs)]
+        layout += [("memory", sum(m.x0.size for m in self.memory))]
+        layout += [("flags", len(self.flags))]
+        return Readout(diagram, [(name, e.size) for name, e in outputs], layout)
+
+    def _plan(
+        self, finals: list[sym.Expression], available: list[sym.Variable]
+    ) -> tuple[list[list[tuple[sym.Variable, sym.Expression]]], list[sym.Expression]]:
+        """The shared values the ``finals`` need from the ``available`` variables, grouped by
+        depth (a value is one level above the deepest value it reads), and the finals.
+
+        A value read at one place only is written into its reader (it is evaluated once either
+        way, and it then costs no variable and no level): each variable a level passes on is
+        copied into every later system's environment, at every evaluation.
+        """
+        defs: dict[int, tuple[sym.Variable, sym.Expression]] = {}
+        for variables, exprs in self.ops.stages:  # a stage reads only earlier stages
+            for v, e in zip(variables, exprs, strict=True):
+                defs[v.get_id()] = (v, e)
+        have = {v.get_id() for v in available}
+
+        def reads(e: sym.Expression) -> set[int]:
+            return {v.get_id() for v in e.GetVariables() if v.get_id() in defs} - have
+
+        needed: set[int] = set()
+        todo = [i for f in finals for i in reads(f)]
+        while todo:
+            i = todo.pop()
+            if i not in needed:
+                needed.add(i)
+                todo.extend(reads(defs[i][1]))
+        readers = [defs[i][1] for i in needed] + list(finals)
+        text = [str(e) for e in readers]
+        occurrences = {i: sum(t.count(str(defs[i][0])) for t in text) for i in needed}
+        inlined: dict[int, sym.Expression] = {}
+        exprs: dict[int, sym.Expression] = {}
+        for i in (i for i in defs if i in needed):  # in definition order
+            exprs[i] = _substitute(defs[i][1], reads(defs[i][1]), inlined, defs)
+            if occurrences[i] == 1 or (occurrences[i] - 1) * len(str(exprs[i])) <= INLINE_CHARS:
+                inlined[i] = exprs[i]
+        out = [_substitute(f, reads(f), inlined, defs) for f in finals]
+        kept = {i: exprs[i] for i in exprs if i not in inlined}
+        depth: dict[int, int] = {}
+
+        def depth_of(i: int) -> int:
+            if i not in depth:
+                depth[i] = 1 + max((depth_of(j) for j in reads(kept[i])), default=0)
+            return depth[i]
+
+        for i in kept:
+            depth_of(i)
+        top = max(depth.values(), default=0)
+        levels = [[(defs[i][0], kept[i]) for i in kept if depth[i] == d] for d in range(1, top + 1)]
+        return levels, out
 
     def _chain(
-        self, builder: DiagramBuilder, name: str, finals: list, source: OutputPort, carried: list
-    ) -> tuple:
-        """Levels computing the stages ``finals`` need from ``source`` (whose values are the
-        variables ``carried``); each level passes on what the levels above it read."""
-        stages = self.ops.stages
-        levels = self._levels(finals, {v.get_id() for v in carried})
-        later_needs = self._needs(levels, stages, finals)
+        self,
+        builder: DiagramBuilder,
+        name: str,
+        finals: list[sym.Expression],
+        source: OutputPort,
+        carried: list[sym.Variable],
+        constant: bool,
+    ) -> OutputPort:
+        """Systems computing the ``finals`` from ``source`` (whose values are the variables
+        ``carried``): a level of shared values per depth, each passing on what the levels
+        above it read, then one system for the finals; returns the finals' port."""
+        levels, finals = self._plan(finals, carried)
         for d, level in enumerate(levels):
-            new = [v for k in level for v in stages[k][0]]
-            exprs = [e for k in level for e in stages[k][1]]
-            keep = [v for v in carried if v.get_id() in later_needs[d]]
-            system = _svs(
-                f"{NAME}_{name}{d + 1}", carried, [*(sym.Expression(v) for v in keep), *exprs],
-                self.t,
-            )  # fmt: skip
+            above = [e for later in levels[d + 1 :] for _, e in later] + finals
+            wanted = {v.get_id() for e in above for v in e.GetVariables()}
+            keep = [v for v in carried if v.get_id() in wanted]
+            outputs = [*(sym.Expression(v) for v in keep), *(e for _, e in level)]
+            system = _svs(f"{NAME}_{name}{d + 1}", carried, outputs, self.t, constant)
             builder.AddSystem(system)
             builder.Connect(source, system.get_input_port())
-            source, carried = system.get_output_port(), keep + new
-        return source, carried
+            source, carried = system.get_output_port(), keep + [v for v, _ in level]
+        system = _svs(f"{NAME}_{name}", carried, finals, self.t, constant)
+        builder.AddSystem(system)
+        builder.Connect(source, system.get_input_port())
+        return system.get_output_port()
 
     def _outputs(self) -> list[tuple[str, np.ndarray]]:
         """Every signal by its port name (a source-named signal also by the name it is read
@@ -327,15 +416,15 @@ class _Fusion:
                 out[name] = value
         return [(k, np.array([as_expression(e) for e in v])) for k, v in out.items()]
 
-    def _needs(self, levels: list[list[int]], stages: list, hot: list) -> list[set[int]]:
-        """For each level, the variable ids read by the levels above it and the hot finals."""
-        above: set[int] = {v.get_id() for f in hot for e in f for v in e.GetVariables()}
-        result: list[set[int]] = [set() for _ in levels]
-        for d in range(len(levels) - 1, -1, -1):
-            result[d] = set(above)
-            for k in levels[d]:
-                above |= {v.get_id() for e in stages[k][1] for v in e.GetVariables()}
-        return result
+
+def _substitute(
+    e: sym.Expression, reads: set[int], inlined: dict[int, sym.Expression], defs: dict
+) -> sym.Expression:
+    """``e`` with the inlined values it reads written in."""
+    for i in reads:
+        if i in inlined:
+            e = e.Substitute(defs[i][0], inlined[i])
+    return e
 
 
 def _vars(exprs: np.ndarray) -> list[sym.Variable]:
@@ -354,21 +443,28 @@ def _unique(variables: list[sym.Variable], taken: set[int] | None = None) -> lis
 
 
 def _svs(
-    name: str, inputs: list[sym.Variable], outputs: list, time: sym.Variable
+    name: str,
+    inputs: list[sym.Variable],
+    outputs: list,
+    time: sym.Variable,
+    constant: bool,
 ) -> SymbolicVectorSystem:
-    """A stateless SymbolicVectorSystem (one constant state: Drake 1.51 asks every symbolic
-    system of a continuous diagram for its derivatives; see satfault_drake.systems.symbolic)."""
-    z = sym.MakeVectorVariable(1, f"{name}_constant")
+    """A stateless SymbolicVectorSystem; with ``constant``, one constant state (Drake 1.51 asks
+    every symbolic system of a diagram with continuous state for its derivatives; see
+    satfault_drake.systems.symbolic)."""
     known = {v.get_id() for v in inputs} | {time.get_id()}
     for e in outputs:
         missing = [v for v in as_expression(e).GetVariables() if v.get_id() not in known]
         assert not missing, (name, missing)
+    state: dict = {}
+    if constant:
+        z = sym.MakeVectorVariable(1, f"{name}_constant")
+        state = {"state": z, "dynamics": np.array([sym.Expression(0.0)])}
     system = SymbolicVectorSystem(
         time=time,
-        state=z,
         input=np.array(inputs),
-        dynamics=np.array([sym.Expression(0.0)]),
         output=np.array([as_expression(e) for e in outputs]),
+        **state,
     )
     system.set_name(name)
     return system

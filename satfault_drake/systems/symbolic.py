@@ -44,13 +44,14 @@ class Inputs:
         return variables
 
 
-def symbolic_system(block: Block) -> Diagram:
-    """The block as C++ systems with the block's named ports (see the module docstring)."""
+def symbolic_system(block: Block, continuous: bool = True) -> Diagram:
+    """The block as C++ systems with the block's named ports (see the module docstring);
+    ``continuous``: whether the diagram it goes into has continuous state."""
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
-        return _symbolic_system_of(block)
+        return _symbolic_system_of(block, continuous)
 
 
-def _symbolic_system_of(block: Block) -> Diagram:
+def _symbolic_system_of(block: Block, continuous: bool) -> Diagram:
     name, state = block.name, block.state
     ops = StagedOps(name)
     inputs = Inputs()
@@ -60,7 +61,9 @@ def _symbolic_system_of(block: Block) -> Diagram:
     stages = ops.stages
     if state is None:
         outs, _ = block.equation(ops, u, None, now)
-        return make_block(name, inputs, _ordered(block, outs), time=time, stages=stages)
+        return make_block(
+            name, inputs, _ordered(block, outs), time=time, stages=stages, constant=continuous
+        )
     switch = isinstance(state, Switch)
     x0 = np.zeros(1) if switch else np.asarray(state.initial, dtype=float)
     if not switch and state.period is None:
@@ -87,12 +90,18 @@ def _symbolic_system_of(block: Block) -> Diagram:
         [("next", np.asarray(z_next))],
         time=t if switch else time,
         stages=None if switch else stages,
+        constant=continuous,
     )
     out_inputs = Inputs()
     out_inputs.ports = held.ports + (inputs.ports if outs else [])
     outputs = [*_ordered(block, outs), (state.port, x)]
     readout = make_block(
-        f"{name}_state", out_inputs, outputs, time=time, stages=stages if outs else None
+        f"{name}_state",
+        out_inputs,
+        outputs,
+        time=time,
+        stages=stages if outs else None,
+        constant=continuous,
     )
     builder = DiagramBuilder()
     builder.AddSystem(update)
@@ -127,12 +136,14 @@ def make_block(
     dynamics: np.ndarray | None = None,
     time: sym.Variable | None = None,
     stages: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    constant: bool = True,
 ) -> Diagram:
     """A Diagram with the block's named ports around its SymbolicVectorSystem(s).
 
     ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
     expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
-    order, each by its own system fed by the block's inputs and the earlier stages.
+    order, each by its own system fed by the block's inputs and the earlier stages. A system
+    without state gets a constant one when ``constant`` (a diagram with continuous state).
     """
     builder = DiagramBuilder()
     exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
@@ -141,7 +152,9 @@ def make_block(
         stage_inputs = Inputs()
         stage_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
         stage = builder.AddSystem(
-            _symbolic_system(f"{name}_stage{k}", stage_inputs, [("value", exprs)], time=time)
+            _symbolic_system(
+                f"{name}_stage{k}", stage_inputs, [("value", exprs)], time=time, constant=constant
+            )
         )
         _wire(builder, stage, inputs, earlier, exported)
         earlier.append((f"stage{k}", variables, stage.GetOutputPort("value")))
@@ -149,7 +162,13 @@ def make_block(
     final_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
     final = builder.AddSystem(
         _symbolic_system(
-            f"{name}_math", final_inputs, outputs, state=state, dynamics=dynamics, time=time
+            f"{name}_math",
+            final_inputs,
+            outputs,
+            state=state,
+            dynamics=dynamics,
+            time=time,
+            constant=constant,
         )
     )
     _wire(builder, final, inputs, earlier, exported)
@@ -181,6 +200,7 @@ def _symbolic_system(
     state: np.ndarray | None = None,
     dynamics: np.ndarray | None = None,
     time: sym.Variable | None = None,
+    constant: bool = True,
 ) -> Diagram:
     """One SymbolicVectorSystem with a Multiplexer and a Demultiplexer for named ports."""
     input_vars = (
@@ -191,14 +211,15 @@ def _symbolic_system(
     kwargs = {}
     if time is not None:
         kwargs["time"] = time
-    if state is None:
-        # Drake 1.51 asks every SymbolicVectorSystem of a continuous diagram for its time
-        # derivatives, and a system without state fails that check: a stateless block gets
-        # one constant state (ż = 0), which changes nothing it computes.
+    if state is None and constant:
+        # Drake 1.51 asks every SymbolicVectorSystem of a diagram with continuous state for
+        # its time derivatives, and a system without state fails that check: a stateless block
+        # there gets one constant state (ż = 0), which changes nothing it computes.
         state = sym.MakeVectorVariable(1, f"{name}_constant")
         dynamics = np.array([0.0])
-    kwargs["state"] = state
-    kwargs["dynamics"] = np.array([as_expression(e) for e in dynamics])
+    if state is not None:
+        kwargs["state"] = state
+        kwargs["dynamics"] = np.array([as_expression(e) for e in dynamics])
     if input_vars.size:
         kwargs["input"] = input_vars
     system = SymbolicVectorSystem(output=output_exprs, **kwargs)
