@@ -29,6 +29,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import replace as dc_replace
 from pathlib import Path
 from typing import Any
 
@@ -115,13 +116,23 @@ FULL_REPEATS = 5
 # The scipy side's tolerance ladder (rtol; atol = rtol / 100), loosest first.
 SCIPY_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
 TIGHT = {"method": "DOP853", "rtol": 1e-11, "atol": 1e-13}
-# The issue's targets: ratio Drake/scipy for the proposed run, law (6) wall time [s],
-# real-time factor at 1 kHz, build time [s].
+# Rows added to a paper scenario's own when the benchmark runs with no scenario given: the
+# fused backend, and the 1 kHz run with the plant discrete at the controller's period.
+VARIANTS: dict[str, tuple[dict[str, Any], ...]] = {
+    "fig3_proposed_sat_fault": ({"backend": "fused"},),
+    "fig1_law6_saturation": ({"backend": "fused"},),
+    "fig3_proposed_sat_fault_1khz": (
+        {"backend": "fused"},
+        {"backend": "fused", "robot.plant_time_step": 0.001},
+    ),
+}
+# The project's speed targets (must, aim): ratio Drake/scipy for the proposed continuous run,
+# law (6) wall time [s], real-time factor of the sampled run, build time [s].
 TARGETS = {
-    "proposed_ratio": 0.5,
-    "law6_wall_s": 5.0,
-    "sampled_realtime_factor": 50.0,
-    "build_s": 0.5,
+    "proposed_ratio": (1.0, 0.5),
+    "law6_wall_s": (20.0, 5.0),
+    "sampled_realtime_factor": (20.0, 50.0),
+    "build_s": (0.5, 0.5),
 }
 
 
@@ -202,9 +213,17 @@ def _max_dq(q: np.ndarray, q_ref: np.ndarray) -> float:
 
 
 def bench_scenario(
-    scenario: Any, *, repeats: int = 5, scipy: bool = True, progress: Any = None
+    scenario: Any,
+    *,
+    repeats: int = 5,
+    scipy: bool = True,
+    progress: Any = None,
+    variant: dict[str, Any] | None = None,
+    tight_cache: dict[tuple[str, float], Any] | None = None,
 ) -> dict[str, Any]:
-    """One row of the benchmark table (see the module docstring)."""
+    """One row of the benchmark table (see the module docstring). ``variant``: the fields
+    the row overrides (its label); ``tight_cache``: tight references by (name, duration),
+    shared by the rows of one scenario."""
     from satfault_drake.diagram import build_diagram
     from satfault_drake.reference_sim import simulate_reference
     from satfault_drake.simulate import run_simulation
@@ -218,6 +237,8 @@ def bench_scenario(
         "duration": scenario.duration,
         "integrator": scenario.simulator.integration_scheme,
         "accuracy": scenario.simulator.accuracy,
+        "variant": dict(variant or {}),
+        "plant_time_step": scenario.robot.plant_time_step,
     }
     builds, walls, result = [], [], None
     for k in range(repeats):
@@ -243,12 +264,23 @@ def bench_scenario(
     )
     say(f"{scenario.name}: counting Python callbacks")
     row.update(count_callbacks(scenario))
+    if scenario.time_model.kind != "continuous" and scenario.robot.plant_time_step > 0:
+        say(f"{scenario.name}: the same run with a continuous plant")  # the error it costs
+        continuous = _with(scenario, robot=dc_replace(scenario.robot, plant_time_step=0.0))
+        other = run_simulation(continuous, built=build_diagram(continuous), warnings=[])
+        row["max_dq_vs_continuous_plant"] = _max_dq(result.log["q"], other.log["q"])
     if scenario.time_model.kind != "continuous" or not scipy:
         row["scipy"] = None  # the reference loop is continuous-time only
         return row
 
-    say(f"{scenario.name}: tight reference")
-    tight = simulate_reference(scenario, **TIGHT)
+    key = (scenario.name, float(scenario.duration))
+    if tight_cache is not None and key in tight_cache:
+        tight = tight_cache[key]
+    else:
+        say(f"{scenario.name}: tight reference")
+        tight = simulate_reference(scenario, **TIGHT)
+        if tight_cache is not None:
+            tight_cache[key] = tight
     row["drake_max_dq"] = _max_dq(result.log["q"], tight["q"])
     chosen = None
     for rtol in SCIPY_RTOLS:
@@ -295,14 +327,27 @@ def run_bench(
     overrides: dict[str, Any] | None = None,
     scipy: bool = True,
     progress: Any = None,
+    variants: dict[str, tuple[dict[str, Any], ...]] | None = None,
 ) -> dict[str, Any]:
-    """The benchmark over scenario files: rows, import time, target verdicts."""
+    """The benchmark over scenario files: rows, import time, target verdicts. ``variants``:
+    by file stem, the extra rows of a scenario (fields each overrides, e.g. VARIANTS)."""
     from satfault_drake.scenario import load_scenario
 
-    rows = []
+    rows: list[dict[str, Any]] = []
+    tight: dict[tuple[str, float], Any] = {}
     for path in scenario_files:
-        scenario = load_scenario(path, overrides=overrides)
-        rows.append(bench_scenario(scenario, repeats=repeats, scipy=scipy, progress=progress))
+        for variant in ({}, *(variants or {}).get(Path(path).stem, ())):
+            scenario = load_scenario(path, overrides={**(overrides or {}), **variant})
+            rows.append(
+                bench_scenario(
+                    scenario,
+                    repeats=repeats,
+                    scipy=scipy,
+                    progress=progress,
+                    variant=variant,
+                    tight_cache=tight,
+                )  # fmt: skip
+            )
     return {
         "repeats": repeats,
         "overrides": overrides or {},
@@ -316,7 +361,7 @@ def run_bench(
 def _verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for row in rows:
-        name, law, kind = row["scenario"], row["law"], row["time_model"]
+        name, law, kind = _label(row), row["law"], row["time_model"]
         if law == "proposed" and kind == "continuous" and row.get("ratio_drake_over_scipy"):
             out.append(_verdict(name, "Drake/scipy wall", row["ratio_drake_over_scipy"],
                                 "<=", TARGETS["proposed_ratio"]))  # fmt: skip
@@ -330,10 +375,24 @@ def _verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
-def _verdict(name: str, what: str, value: float, op: str, target: float) -> dict[str, Any]:
-    met = value <= target if op == "<=" else value >= target
-    return {"scenario": name, "measure": what, "value": value, "target": f"{op} {target:g}",
-            "met": met}  # fmt: skip
+def _verdict(
+    name: str, what: str, value: float, op: str, targets: tuple[float, float]
+) -> dict[str, Any]:
+    def holds(target: float) -> bool:
+        return value <= target if op == "<=" else value >= target
+
+    must, aim = targets
+    return {"scenario": name, "measure": what, "value": value, "must": f"{op} {must:g}",
+            "aim": f"{op} {aim:g}", "met": holds(must), "aim_met": holds(aim)}  # fmt: skip
+
+
+def _label(row: dict[str, Any]) -> str:
+    """A row's scenario and the fields its variant overrides."""
+    variant = row.get("variant") or {}
+    if not variant and row.get("backend", "symbolic") != "symbolic":
+        variant = {"backend": row["backend"]}
+    fields = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in variant.items())
+    return row["scenario"] + (f" ({fields})" if fields else "")
 
 
 def _machine() -> dict[str, Any]:
@@ -367,8 +426,7 @@ def format_table(report: dict[str, Any]) -> str:
             if r["time_model"] == "continuous"
             else f"{r['callbacks_per_discrete_update']:.1f}/update"
         )
-        backend = r.get("backend", "symbolic")
-        name = r["scenario"] + (f" ({backend})" if backend != "symbolic" else "")
+        name = _label(r)
         lines.append(
             f"| {name} | {r['drake_wall_s']:.2f} | {r['build_s']:.3f} | "
             f"{r['derivative_evaluations']} | {r['us_per_evaluation']:.0f} | {per_eval} | "
@@ -381,11 +439,21 @@ def format_table(report: dict[str, Any]) -> str:
             )
             + f"{r['realtime_factor']:.2f} |"
         )
-    lines += ["", "| target | scenario | measured | wanted | met |", "|---|---|---|---|---|"]
+    for r in report["rows"]:
+        if "max_dq_vs_continuous_plant" in r:
+            lines.append(
+                f"\n{_label(r)}: max\\|Δq\\| against the same run with a continuous plant "
+                f"{r['max_dq_vs_continuous_plant']:.2e} rad"
+            )
+    lines += [
+        "",
+        "| target | scenario | measured | must | met | aim | met |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for v in report["targets"]:
         lines.append(
-            f"| {v['measure']} | {v['scenario']} | {v['value']:.3g} | {v['target']} | "
-            f"{'yes' if v['met'] else 'no'} |"
+            f"| {v['measure']} | {v['scenario']} | {v['value']:.3g} | {v['must']} | "
+            f"{'yes' if v['met'] else 'no'} | {v['aim']} | {'yes' if v['aim_met'] else 'no'} |"
         )
     return "\n".join(lines)
 

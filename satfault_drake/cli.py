@@ -927,6 +927,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         overrides=overrides,
         scipy=not args.no_scipy,
         progress=progress,
+        variants=None if args.scenarios else bench.VARIANTS,
     )
     bench.write_report(report, out)
     print(bench.format_table(report))

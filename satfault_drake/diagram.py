@@ -180,9 +180,11 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     readout = None
     if backend == "fused":  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
-        apart = [b for b in declared if period is not None and b.name == "actuator"]
+        held = period is not None and scenario.robot.plant_time_step != period
+        apart = [b for b in declared if held and b.name == "actuator"]
         fused = [*(b for b in declared if b not in apart), declare(MONITOR)]
-        controller = fused_system(fused, law.sources, period, continuous)
+        # the readout: the log's signals, and J for the run guard
+        controller = fused_system(fused, law.sources, period, continuous, (*LOG_SIGNALS, "J"))
         readout = controller.readout
         system = builder.AddSystem(controller.system)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system

@@ -70,6 +70,7 @@ def fused_system(
     sources: dict[str, str],
     period: float | None = None,
     continuous: bool = True,
+    signals: tuple[str, ...] | None = None,
 ) -> FusedController:
     """The blocks as one fused controller (see the module docstring).
 
@@ -80,10 +81,13 @@ def fused_system(
     continuous plant; without it the systems need no constant state). Inputs the blocks do not
     produce (the plant's ``state``) are the system's input ports; its outputs are what the
     loop and the run guard read (the actuation, the estimators' states) and ``fused_inputs``,
-    for the log; the readout gives every other signal from that.
+    for the log; the readout gives the other signals from that (those named in ``signals``,
+    default all).
     """
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
-        return _Fusion(blocks, sources, period, continuous or period is None).build()
+        fusion = _Fusion(blocks, sources, period, continuous or period is None)
+        fusion.wanted = signals
+        return fusion.build()
 
 
 class Readout:
@@ -147,6 +151,7 @@ class _Fusion:
     ):
         self.blocks, self.sources, self.period = list(blocks), dict(sources), period
         self.continuous = continuous
+        self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
         self.ops = StagedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -239,9 +244,11 @@ class _Fusion:
         # other signal is a function of them, computed after the run by the readout.
         exported = {INPUTS: mux.get_output_port(0)}
         m = len(memory_vars)
-        if sampled:  # the next samples and the command the diagram's hold samples
-            finals = list(np.concatenate(nxt + [self._find("tau_cmd")])) if m else []
-            names = ["memory_next", "tau_cmd"]
+        if sampled:  # the next samples, and the command the diagram's hold samples (or,
+            # with the actuator fused, the actuation a discrete plant holds over its step)
+            command = "tau_applied" if "tau_applied" in dict(outputs) else "tau_cmd"
+            finals = list(np.concatenate(nxt + [self._find(command)])) if m else []
+            names = ["memory_next", command]
         else:  # the memory's rate and the actuation
             finals = [*rate, *self._find("tau_applied")]
             names = ["memory_rate", "tau_applied"]
@@ -305,7 +312,8 @@ class _Fusion:
             builder.ExportOutput(port_, name)
         diagram = builder.Build()
         diagram.set_name(NAME)
-        return FusedController(diagram, self._readout(outputs, first))
+        wanted = [(k, e) for k, e in outputs if self.wanted is None or k in self.wanted]
+        return FusedController(diagram, self._readout(wanted, first))
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
