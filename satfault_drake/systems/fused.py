@@ -5,28 +5,35 @@
 (:class:`~satfault_drake.systems.block.Block`), each on the expressions of the blocks feeding
 it, so that the whole controller (the plant's state in, the actuation out, with the monitor) is
 one set of expressions, generated, never written by hand. Every block output and every value a
-block shares (:class:`~satfault_drake.ops.StagedOps`) is a stage: new variables standing for
-its expressions, so no value is evaluated twice. Stages are grouped by depth (a stage is one
-level above the deepest stage it reads), and each level is one ``SymbolicVectorSystem`` fed by
-the one before it (the values later levels need are passed along), so an evaluation of the
-whole controller costs a handful of systems instead of the composed diagram's dozens:
+block shares (:class:`FusedOps`) is a stage: new variables standing for its expressions, so no
+value is evaluated twice; a stage read at one place, or cheap enough to repeat
+(:data:`INLINE_COST`), is written into its reader instead. The stages are grouped by depth (a
+stage is one level above the deepest stage it reads), and each level is one
+``SymbolicVectorSystem`` fed by the one before it (the values later levels read are passed
+along); one last system computes what the loop needs:
 
-    [state, memory] ─▶ level 1 ─▶ … ─▶ level k ─┬▶ actuation (tau_applied) ─▶ plant
-                                                 ├▶ memory: ẋ of every estimator (continuous),
-                                                 │  or the next samples (ZeroOrderHold)
-                                                 └▶ readout: every signal, for the log
+    [state, memory, flags] ─▶ hot1 ─▶ … ─▶ hotk ─▶ hot ─┬▶ actuation (tau_applied) ─▶ plant
+             │                                           └▶ ż of every estimator ─▶ Integrator
+             └▶ fused_inputs (logged)                       (sampled: their next samples ─▶
+                                                              ZeroOrderHold)
 
-The memory is one ``SymbolicVectorSystem`` holding all the continuous states (z = x − x0, as
-in :mod:`satfault_drake.systems.symbolic`), or in the sampled time model one ZeroOrderHold of
-all the estimators' next values and the command (the composed diagram's holds, stacked). The
-readout computes every signal the blocks export (it is evaluated only when asked: the log, the
-run guard), through a Demultiplexer onto ports named as the blocks' ports, so the diagram
-wires the fused controller exactly as it wires the blocks, by name.
+The memory is one C++ ``Integrator`` of all the estimators' states (z = x − x0, as in
+:mod:`satfault_drake.systems.symbolic`), or in the sampled time model one ZeroOrderHold of
+their next values (the composed diagram's holds, stacked). Nothing else is evaluated in the
+loop: the log samples the controller's inputs (``fused_inputs``: the plant's state, the
+memory, the switches' flags), and every other signal, a function of them, is computed from
+those samples after the run by the :class:`Readout`, a Diagram of its own on the same
+expressions. Drake 1.51 asks every SymbolicVectorSystem of a diagram with continuous state for
+its derivatives, and a stateless one carries a constant state whose (zero) derivative copies
+its whole environment at every evaluation: a readout in the loop cost that for every signal.
+The ports the loop and the run guard read (the actuation, the estimators' states) are named as
+the blocks' ports, so the diagram wires the fused controller as it wires the blocks.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+from collections.abc import Callable
 
 import numpy as np
 import pydrake.symbolic as sym
@@ -47,12 +54,11 @@ from satfault_drake.systems.block import Block, State, Switch
 
 NAME = "fused_controller"
 INPUTS = "fused_inputs"  # the output port the log samples (the controller's inputs)
-# A shared value read at k places is written into its readers when (k - 1) copies of its
-# expression are at most this many characters: its evaluation repeated costs less than the
-# variable it would otherwise be, copied into each later system's environment at every
-# evaluation (fig3, fused, one CalcTimeDerivatives: 44.8 µs with no repeat allowed, 38.1 µs at
-# 400, 37.9 µs at 800; README, Performance).
-INLINE_CHARS = 400
+# A shared value read at k places is written into its readers when (k - 1) evaluations of
+# its expression cost at most this many nodes (_cost): repeating a few nodes costs less than
+# the variable it would otherwise be, copied into each later system's environment at every
+# evaluation and looked up there (README, Performance).
+INLINE_COST = 20
 _SIMPLE = (sym.ExpressionKind.Var, sym.ExpressionKind.Constant)
 
 
@@ -145,6 +151,32 @@ class FusedController:
     readout: Readout
 
 
+class FusedOps(StagedOps):
+    """StagedOps that also make a shared value of each exp() and norm (one for identical calls
+    in any of the fused blocks: the gates of (19) and (20) are the same exp(-K‖ξ‖)) and of the
+    rate a projection reads three times. The same arithmetic, each value evaluated once."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self._calls: dict[str, sym.Expression] = {}
+
+    def _once(self, key: str, make: Callable[[], sym.Expression]) -> sym.Expression:
+        if key not in self._calls:
+            self._calls[key] = self.share(np.array([make()]))[0]
+        return self._calls[key]
+
+    def exp(self, x: sym.Expression) -> sym.Expression:  # type: ignore[override]
+        return self._once(f"exp {x}", lambda: sym.exp(x))
+
+    def norm(self, x: np.ndarray) -> sym.Expression:  # type: ignore[override]
+        return self._once(f"norm {list(map(str, x))}", lambda: StagedOps.norm(x))
+
+    def project(  # type: ignore[override]
+        self, x: np.ndarray, rate: np.ndarray, lo: float, hi: float
+    ) -> np.ndarray:
+        return StagedOps.project(x, self.share(np.asarray(rate)), lo, hi)
+
+
 class _Fusion:
     def __init__(
         self, blocks: list[Block], sources: dict[str, str], period: float | None, continuous: bool
@@ -152,7 +184,7 @@ class _Fusion:
         self.blocks, self.sources, self.period = list(blocks), dict(sources), period
         self.continuous = continuous
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
-        self.ops = StagedOps(NAME)
+        self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
         self.signals: dict[tuple[str, str], np.ndarray] = {}  # (block, port) -> expressions
@@ -334,7 +366,7 @@ class _Fusion:
         return Readout(diagram, [(name, e.size) for name, e in outputs], layout)
 
     def _plan(
-        self, finals: list[sym.Expression], available: list[sym.Variable]
+        self, finals: list[sym.Expression], available: list[sym.Variable], name: str
     ) -> tuple[list[list[tuple[sym.Variable, sym.Expression]]], list[sym.Expression]]:
         """The shared values the ``finals`` need from the ``available`` variables, grouped by
         depth (a value is one level above the deepest value it reads), and the finals.
@@ -366,7 +398,7 @@ class _Fusion:
         exprs: dict[int, sym.Expression] = {}
         for i in (i for i in defs if i in needed):  # in definition order
             exprs[i] = _substitute(defs[i][1], reads(defs[i][1]), inlined, defs)
-            if occurrences[i] == 1 or (occurrences[i] - 1) * len(str(exprs[i])) <= INLINE_CHARS:
+            if occurrences[i] == 1 or (occurrences[i] - 1) * _cost(exprs[i]) <= INLINE_COST:
                 inlined[i] = exprs[i]
         out = [_substitute(f, reads(f), inlined, defs) for f in finals]
         kept = {i: exprs[i] for i in exprs if i not in inlined}
@@ -395,7 +427,7 @@ class _Fusion:
         """Systems computing the ``finals`` from ``source`` (whose values are the variables
         ``carried``): a level of shared values per depth, each passing on what the levels
         above it read, then one system for the finals; returns the finals' port."""
-        levels, finals = self._plan(finals, carried)
+        levels, finals = self._plan(finals, carried, name)
         for d, level in enumerate(levels):
             above = [e for later in levels[d + 1 :] for _, e in later] + finals
             wanted = {v.get_id() for e in above for v in e.GetVariables()}
@@ -423,6 +455,17 @@ class _Fusion:
             if value is not None:
                 out[name] = value
         return [(k, np.array([as_expression(e) for e in v])) for k, v in out.items()]
+
+
+def _cost(e: sym.Expression) -> int:
+    """The nodes Drake's interpreter visits to evaluate ``e`` (a shared subtree at each of its
+    occurrences), a product's factors counted again (each is a std::pow call)."""
+    kind = e.get_kind()
+    if kind in (sym.ExpressionKind.Var, sym.ExpressionKind.Constant):
+        return 1
+    _, args = e.Unapply()
+    cost = 1 + (len(args) - 1 if kind == sym.ExpressionKind.Mul else 0)
+    return cost + sum(_cost(a) for a in args if isinstance(a, sym.Expression))
 
 
 def _substitute(
