@@ -221,13 +221,27 @@ def run_simulation(
             bar.update(root_context.get_time())
         return EventStatus.Succeeded()
 
-    simulator.set_monitor(monitor)
+    # Nothing integrated (a sampled loop on a discrete plant): every step is an event and none
+    # can stall, so the guard checks between advances of one log period instead of after each
+    # step (no Python call per sample).
+    chunked = context.num_continuous_states() == 0
+    if not chunked:
+        simulator.set_monitor(monitor)
     guard.start()
     start = time.perf_counter()
     with runtime_warnings() as numeric:  # numpy's overflow etc.: once in the summary, not stderr
         try:
             simulator.Initialize()
-            simulator.AdvanceTo(duration)
+            if chunked:
+                k = 0
+                while guard.status == "completed" and context.get_time() < duration:
+                    k += 1
+                    simulator.AdvanceTo(min(k * scenario.log_period, duration))
+                    guard.check_all(context)
+                    if bar is not None:
+                        bar.update(context.get_time())
+            else:
+                simulator.AdvanceTo(duration)
             if guard.status == "completed":  # the steps since the last full check
                 guard.check_all(context)
         except KeyboardInterrupt:

@@ -115,3 +115,28 @@ def test_fused_run_guard_sees_a_diverging_estimate():
     result = run_simulation(scenario, warnings=[])
     assert result.summary["status"] == "diverged"
     assert "theta_hat" in result.summary["reason"]
+
+
+@pytest.mark.parametrize("backend", ["symbolic", "fused"])
+def test_the_run_guard_stops_a_discrete_loop_between_its_advances(backend):
+    """With nothing integrated the guard runs between advances of one log period (no
+    monitor): a diverging estimate still stops the run within one log period."""
+    scenario = load_scenario(
+        scenario_path("fig1_law6_saturation"),
+        overrides={
+            "backend": backend,
+            "time_model.kind": "sampled",
+            "robot.plant_time_step": 0.001,
+            "limits.max_estimate": 50.0,
+            "duration": 3.0,
+        },
+    )
+    result = run_simulation(scenario, warnings=[])
+    assert result.summary["status"] == "diverged"
+    assert "theta_hat" in result.summary["reason"]
+    log = result.log
+    over = np.abs(log["theta_hat"]).max(axis=1) > 50
+    first = np.flatnonzero(over)[0] if over.any() else len(log["t"])
+    assert first >= len(log["t"]) - 1  # at most the last sample is above the bound
+    assert result.summary["t_end"] - log["t"][~over][-1] <= scenario.log_period + 1e-9
+    assert 0 < result.summary["t_end"] < 3.0
