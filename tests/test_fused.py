@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import BACKEND_CASES, assert_backends_agree, scenario_path
+from conftest import BACKEND_CASES, ROOT, assert_backends_agree, scenario_path
 from pydrake.systems.framework import Diagram
 
+from satfault_drake import golden
 from satfault_drake.bench import count_callbacks
 from satfault_drake.diagram import build_diagram
 from satfault_drake.scenario import load_scenario
@@ -140,3 +141,67 @@ def test_the_run_guard_stops_a_discrete_loop_between_its_advances(backend):
     assert first >= len(log["t"]) - 1  # at most the last sample is above the bound
     assert result.summary["t_end"] - log["t"][~over][-1] <= scenario.log_period + 1e-9
     assert 0 < result.summary["t_end"] < 3.0
+
+
+# The scenarios the fused backend can run (no device section, an arm of at most 3 joints: the
+# symbolic regressor): each against its golden, the paper's two headline runs over their whole
+# 30 s, the others over their first 3 s (their goldens' whole length on the default backend
+# is test_golden's).
+FUSED_GOLDEN = {
+    "fig3_proposed_sat_fault": None,
+    "fig3_proposed_sat_fault_1khz": None,
+    "ideal": 3.0,
+    "proposed_no_saturation": 3.0,
+    "fig1_law6_saturation": 3.0,
+    "three_link_proposed_sat_fault": 3.0,
+    "touch_proposed_sat_fault": 3.0,
+    "touch_law2_saturation": 3.0,
+    "touch_identify_excitation": 3.0,
+    "two_link_identify_excitation": 3.0,
+}
+
+
+@pytest.mark.parametrize("name", sorted(FUSED_GOLDEN))
+def test_the_fused_backend_passes_the_goldens(name):
+    reference = golden.load_golden(name, ROOT / "tests" / "golden")
+    duration = FUSED_GOLDEN[name]
+    over = {"backend": "fused"} | ({"duration": duration} if duration else {})
+    scenario = load_scenario(scenario_path(name), overrides=over)
+    log = run_simulation(scenario, warnings=[]).log
+    if duration:
+        stop = int(np.searchsorted(reference["t"], duration + 1e-9))
+        reference = {k: v[:stop] for k, v in reference.items()}
+    passed, report = golden.check_golden(name, log, reference)
+    assert passed, report
+
+
+def test_every_scenario_the_fused_backend_can_run_is_in_its_golden_test():
+    from satfault_drake.scenario import ScenarioError
+
+    runnable = set()
+    for name in golden.scenario_names(ROOT / "diagrams"):
+        try:
+            build_diagram(load_scenario(scenario_path(name), overrides={"backend": "fused"}))
+        except ScenarioError:
+            continue
+        runnable.add(name)
+    assert runnable == set(FUSED_GOLDEN)
+
+
+def test_the_fused_backend_is_refused_for_an_arm_with_a_numeric_regressor(tmp_path):
+    """The 7-joint arm's regressor is Newton–Euler (numeric): one line, exit 2, nothing run."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "satfault_drake", "run", "iiwa14_proposed_sat_fault",
+         "--set", "backend=fused", "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "satfault: error: backend: 'fused' is not allowed for this arm (n = 7 joints); its "
+        "regressor is numeric (Newton–Euler): use backend: python"
+    ]
+    assert not out.exists()
