@@ -3,8 +3,9 @@
 The paper runs are expensive (the law-(6) run is stiff under saturation and takes minutes), so
 each is computed once per test session and shared between pytest-xdist workers through a folder
 of the session: the first worker that needs a run computes it under a file lock and writes it
-with the same code as ``satfault run``; the others read it. Tests that need the law-(6) run are
-collected first, so one worker starts on it while the other runs the rest of the suite.
+with the same code as ``satfault run``; the others read it. The tests that need the law-(6) run
+are collected first, as one xdist group, so one worker starts on it at once while the other runs
+the rest of the suite, the slowest tests first.
 """
 
 from __future__ import annotations
@@ -119,13 +120,61 @@ def _shared_runs(tmp_path_factory, worker_id):
     yield
 
 
+# The tests that read the law-(6) paper run (the suite's longest item): one xdist group, so one
+# worker computes the run and then the tests that need it, rather than the others waiting on
+# its lock.
+LAW6_RUN_TESTS = (
+    "test_run_matches_its_golden[fig1_law6_saturation]",
+    "test_law6_under_saturation_loses_tracking_and_winds_up",
+    "test_proposed_tracks_like_the_ideal_case_unlike_law6",
+)
+# The slowest other tests (CPU seconds on a 2-core machine, measured with the suite), started
+# first, longest first, so that no long test starts last and holds one worker while the other
+# idles. Unlisted tests follow in collection order; xdist's loadgroup sends the groups (the
+# law-(6) run's, the wheel's) out before single tests.
+SLOW_FIRST = (
+    "test_golden.py::test_run_matches_its_golden[touch_proposed_hardware]",
+    "test_two_hundred_diagrams_in_one_process_stay_within_the_stated_memory_bound[python]",
+    "test_law_2_chatters_on_a_quarter_of_the_touchs_masses",
+    "test_the_touch_tracks_within_its_limits_from_half_to_twice_the_estimated_masses[0.5]",
+    "test_notebooks.py::test_04_touch_experiment",
+    "test_golden.py::test_run_matches_its_golden[touch_proposed_sat_fault]",
+    "test_the_touch_tracks_within_its_limits_from_half_to_twice_the_estimated_masses[2.0]",
+    "test_two_hundred_diagrams_in_one_process_stay_within_the_stated_memory_bound[symbolic]",
+    "test_golden.py::test_run_matches_its_golden[touch_law2_hardware]",
+    "test_golden.py::test_run_matches_its_golden[three_link_proposed_sat_fault]",
+    "test_fuzz.py::test_any_generated_scenario_ends_cleanly",
+    "test_golden.py::test_run_matches_its_golden[ur5e_proposed_sat_fault]",
+    "test_golden.py::test_run_matches_its_golden[touch_law2_saturation]",
+    "test_python_and_symbolic_blocks_give_the_same_run[no_saturation]",
+    "test_drake_matches_reference_over_30s[proposed_no_saturation]",
+    "test_golden.py::test_run_matches_its_golden[iiwa14_proposed_sat_fault]",
+    "test_golden.py::test_run_matches_its_golden[fig3_proposed_sat_fault_1khz]",
+    "test_python_and_symbolic_blocks_give_the_same_run[ideal]",
+    "test_python_and_symbolic_blocks_give_the_same_run[law6]",
+    "test_swapping_the_regressor_keeps_the_closed_loop_with_theta_hat_mapped",
+    "test_golden.py::test_run_matches_its_golden[touch_identify_excitation]",
+    "test_bench_arms_gives_the_cost_against_the_arms_size",
+    "test_a_looser_scipy_rung_is_less_accurate_than_drake",
+    "test_notebooks.py::test_01_hand_built_loop_matches_the_builder",
+    "test_notebooks.py::test_02_paper_section4_prints_the_claims_table",
+    "test_ctrl_c_leaves_a_complete_folder_or_none",
+)
+
+
 def pytest_collection_modifyitems(config, items):
-    # The tests of the law-(6) run go first and to one worker (xdist's loadgroup), so that it
-    # starts on that run at once while the other workers take the rest of the suite.
+    def rank(item):
+        if item.name in LAW6_RUN_TESTS:
+            return -1
+        for k, needle in enumerate(SLOW_FIRST):
+            if item.nodeid.endswith(needle):
+                return k
+        return len(SLOW_FIRST)
+
     for item in items:
-        if "law6" in item.name:
+        if item.name in LAW6_RUN_TESTS:
             item.add_marker(pytest.mark.xdist_group(SLOWEST_RUN))
-    items.sort(key=lambda item: 0 if "law6" in item.name else 1)
+    items.sort(key=rank)  # stable: the law-(6) golden stays first in its group
 
 
 @pytest.fixture(scope="session")

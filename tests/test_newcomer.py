@@ -49,7 +49,8 @@ def test_simulate_checks_its_destination_first_in_the_apis_words(tmp_path, monke
     out = tmp_path / "run"
     out.mkdir()
     (out / "mine.txt").write_text("a user's file")
-    scenario = load_scenario("ideal", overrides={"duration": 0.05})
+    # By name, as a newcomer would; Fig. 3, not the ideal law, whose first 0.05 s is stiff.
+    scenario = load_scenario("fig3_proposed_sat_fault", overrides={"duration": 0.05})
     ran = []
     module = importlib.import_module("satfault_drake.simulate")
     monkeypatch.setattr(module, "run_simulation", lambda *a, **k: ran.append(1))
@@ -88,18 +89,21 @@ def test_compare_summary_names_the_largest_deviation_as_the_table_does():
 def test_golden_update_leaves_an_unchanged_golden_untouched(tmp_path, capsys):
     diagrams, goldens = tmp_path / "diagrams", tmp_path / "golden"
     diagrams.mkdir()
-    text = scenario_path("ideal").read_text().replace("duration: 30.0", "duration: 0.5")
-    (diagrams / "ideal.yaml").write_text(text)
-    assert golden.update_goldens(["ideal"], diagrams, goldens) == {"ideal": "new"}
-    path = goldens / "ideal.npz"
+    # Fig. 3 rather than the ideal law: the checks are on the golden files, and the ideal run's
+    # first half second is stiff (2 s of CPU against 0.3 s, three runs).
+    name = "fig3_proposed_sat_fault"
+    text = scenario_path(name).read_text().replace("duration: 30.0", "duration: 0.5")
+    (diagrams / f"{name}.yaml").write_text(text)
+    assert golden.update_goldens([name], diagrams, goldens) == {name: "new"}
+    path = goldens / f"{name}.npz"
     before, stamp = path.read_bytes(), path.stat().st_mtime_ns
-    changes = golden.update_goldens(["ideal"], diagrams, goldens)
-    assert changes["ideal"].startswith("unchanged")
+    changes = golden.update_goldens([name], diagrams, goldens)
+    assert changes[name].startswith("unchanged")
     assert path.read_bytes() == before and path.stat().st_mtime_ns == stamp
     assert "unchanged (within tolerance; kept)" in capsys.readouterr().out
     # A real change is rewritten.
-    (diagrams / "ideal.yaml").write_text(text.replace("K_s: [5.0, 5.0]", "K_s: [6.0, 6.0]"))
-    assert golden.update_goldens(["ideal"], diagrams, goldens)["ideal"].startswith("CHANGED")
+    (diagrams / f"{name}.yaml").write_text(text.replace("K_s: [5.0, 5.0]", "K_s: [6.0, 6.0]"))
+    assert golden.update_goldens([name], diagrams, goldens)[name].startswith("CHANGED")
     assert path.read_bytes() != before
 
 
@@ -187,8 +191,10 @@ def test_bench_is_quick_by_default_full_on_demand_and_says_where_it_is(
 
     seen = {}
 
-    def fake_run_bench(paths, *, repeats, overrides, scipy, progress):
-        seen.update(names=[p.stem for p in paths], repeats=repeats, overrides=overrides)
+    def fake_run_bench(paths, *, repeats, overrides, scipy, progress, variants):
+        seen.update(
+            names=[p.stem for p in paths], repeats=repeats, overrides=overrides, variants=variants
+        )
         progress("ideal: Drake run 1/3")
         return {"rows": [], "targets": [], "import_s": 0.2, "repeats": repeats,
                 "machine": {"load_average": [1.0, 1.0, 1.0], "cpus": 2}}  # fmt: skip
@@ -198,6 +204,7 @@ def test_bench_is_quick_by_default_full_on_demand_and_says_where_it_is(
     assert seen["names"] == list(bench.QUICK_SCENARIOS)
     assert "fig1_law6_saturation" not in seen["names"]
     assert seen["repeats"] == 3 and seen["overrides"] == {"duration": 5.0}
+    assert seen["variants"] == bench.VARIANTS  # the bundled scenarios' backend variants too
     # Progress reaches stderr also when it is not a terminal (here: captured).
     assert "satfault bench: ideal: Drake run 1/3" in capsys.readouterr().err
     assert cli.main(["bench", "--full", "--out", str(tmp_path / "full.json")]) == 0

@@ -17,6 +17,7 @@ from satfault_drake.diagram import LOG_SIGNALS
 from satfault_drake.scenario import ScenarioError, condition_warnings
 
 SHORT = ["--set", "duration=0.5"]
+FIG3 = scenario_path("fig3_proposed_sat_fault")
 
 
 def test_run_writes_the_log_format(tmp_path):
@@ -64,27 +65,29 @@ def test_resolved_scenario_reruns_the_same_run(tmp_path):
 
 
 def test_out_folder_is_never_overwritten_silently(tmp_path):
+    # Fig. 3 rather than the ideal law: the checks are on the folder, and the ideal run's
+    # first half second is stiff (2 s of CPU against 0.3 s).
     out = tmp_path / "run"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    result = satfault("run", scenario_path("ideal"), "--out", out, *SHORT)
+    result = satfault("run", FIG3, "--out", out, *SHORT)
     assert result.returncode == 2
     assert "--force" in result.stderr and "Traceback" not in result.stderr
     assert (out / "notes.txt").read_text() == "mine"
     # --force replaces only a previous run folder (issue 15): a user's notes are not one.
-    forced = satfault("run", scenario_path("ideal"), "--out", out, "--force", *SHORT)
+    forced = satfault("run", FIG3, "--out", out, "--force", *SHORT)
     assert forced.returncode == 2 and "not a previous output" in forced.stderr
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
     (out / "notes.txt").unlink()
-    assert satfault("run", scenario_path("ideal"), "--out", out, *SHORT).returncode == 0
-    assert satfault("run", scenario_path("ideal"), "--out", out, "--force", *SHORT).returncode == 0
+    assert satfault("run", FIG3, "--out", out, *SHORT).returncode == 0
+    assert satfault("run", FIG3, "--out", out, "--force", *SHORT).returncode == 0
     assert (out / "log.npz").is_file()
 
 
 def test_default_output_is_a_fresh_timestamped_folder(tmp_path):
     for _ in range(2):
-        assert main(["run", str(scenario_path("ideal")), "--quiet", *SHORT]) == 0
-    made = sorted((Path.cwd() / "runs").glob("*-ideal*"))
+        assert main(["run", str(FIG3), "--quiet", *SHORT]) == 0
+    made = sorted((Path.cwd() / "runs").glob("*-fig3_proposed_sat_fault*"))
     assert len(made) == 2
     assert all((run / "log.npz").is_file() for run in made)
 

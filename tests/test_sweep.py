@@ -317,12 +317,23 @@ axes:
 """
 
 
-def test_a_parallel_sweep_gives_the_serial_results_bit_for_bit(tmp_path):
+@pytest.fixture(scope="module")
+def parallel_sweep(tmp_path_factory) -> Path:
+    """The PARALLEL sweep run once on two local worker processes, for the tests that compare
+    another way of running it with it (one xdist group, so one worker runs it once); its
+    results file."""
+    where = tmp_path_factory.mktemp("parallel_sweep")
+    path = write_sweep(where / "in", PARALLEL)
+    run_sweep(path, where / "parallel", workers=2, heatmap=False)
+    return where / "parallel" / RESULTS_FILE
+
+
+@pytest.mark.xdist_group("parallel_sweep")
+def test_a_parallel_sweep_gives_the_serial_results_bit_for_bit(tmp_path, parallel_sweep):
     path = write_sweep(tmp_path / "in", PARALLEL)
     run_sweep(path, tmp_path / "serial", workers=1, heatmap=False)
-    run_sweep(path, tmp_path / "parallel", workers=2, heatmap=False)
     serial = metric_cells(tmp_path / "serial" / RESULTS_FILE)
-    parallel = metric_cells(tmp_path / "parallel" / RESULTS_FILE)
+    parallel = metric_cells(parallel_sweep)
     assert len(serial) == 8
     assert parallel == serial
 
@@ -426,11 +437,11 @@ def test_another_metric_redraws_the_heat_map_without_rerunning(tmp_path):
 # Dask.
 
 
-def test_the_sweep_runs_unchanged_on_a_dask_cluster(tmp_path, capsys):
+@pytest.mark.xdist_group("parallel_sweep")
+def test_the_sweep_runs_unchanged_on_a_dask_cluster(tmp_path, capsys, parallel_sweep):
     import distributed
 
     path = write_sweep(tmp_path / "in", PARALLEL)
-    run_sweep(path, tmp_path / "local", workers=2, heatmap=False)
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
     ) as cluster:
@@ -443,9 +454,7 @@ def test_the_sweep_runs_unchanged_on_a_dask_cluster(tmp_path, capsys):
             )
     assert any("satfault-sweep" in t for t in tasks), tasks  # the runs went to the cluster
     assert "8 runs (8 completed)" in capsys.readouterr().out
-    assert metric_cells(tmp_path / "dask" / RESULTS_FILE) == metric_cells(
-        tmp_path / "local" / RESULTS_FILE
-    )
+    assert metric_cells(tmp_path / "dask" / RESULTS_FILE) == metric_cells(parallel_sweep)
     assert (tmp_path / "dask" / "heatmap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
