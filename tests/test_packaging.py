@@ -75,10 +75,15 @@ def wheel_install(tmp_path_factory) -> Path:
     assert "satfault_drake/scenarios/fig3_proposed_sat_fault.yaml" in names
     assert "satfault_drake/models/two_link.urdf" in names
     assert not [n for n in names if n.startswith(("tests/", "diagrams/", "notebooks/"))]
-    made = _run(Path(sys.executable), "-m", "venv", where / "venv", cwd=where)
+    # A venv without pip of its own (seeding one costs seconds): this process's pip installs the
+    # wheel and its dependencies into it (pip --python).
+    made = _run(Path(sys.executable), "-m", "venv", "--without-pip", where / "venv", cwd=where)
     assert made.returncode == 0, made.stderr
     bin_dir = where / "venv" / "bin"
-    installed = _run(bin_dir / "python", "-m", "pip", "install", "-q", wheel, cwd=where)
+    installed = _run(
+        Path(sys.executable), "-m", "pip", "--python", bin_dir / "python", "install", "-q", wheel,
+        cwd=where,
+    )  # fmt: skip
     assert installed.returncode == 0, installed.stderr
     return bin_dir
 
