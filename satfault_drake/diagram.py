@@ -129,8 +129,10 @@ class BuiltDiagram:
     # One logger per logged port; "state" holds (q, v), the others one signal each.
     loggers: dict[str, VectorLogSink]
     build_s: float
-    # backend fused: the signals the fused controller computes, from its logged inputs
+    # backend fused: the signals the fused controller computes, from its logged inputs, and J
+    # alone (the run guard's)
     readout: Readout | None = None
+    jacobian: Readout | None = None
 
 
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
@@ -177,15 +179,15 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     continuous = scenario.robot.plant_time_step == 0 or any(
         isinstance(b.state, State) and b.state.period is None for b in (*declared, declare(MONITOR))
     )
-    readout = None
+    readout = jacobian = None
     if backend == "fused":  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
         held = period is not None and scenario.robot.plant_time_step != period
         apart = [b for b in declared if held and b.name == "actuator"]
         fused = [*(b for b in declared if b not in apart), declare(MONITOR)]
-        # the readout: the log's signals, and J for the run guard
-        controller = fused_system(fused, law.sources, period, continuous, (*LOG_SIGNALS, "J"))
-        readout = controller.readout
+        # the readout: the log's signals (J apart, for the run guard)
+        controller = fused_system(fused, law.sources, period, continuous, LOG_SIGNALS)
+        readout, jacobian = controller.readout, controller.jacobian
         system = builder.AddSystem(controller.system)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system
         owners.update({b.name: system for b in fused})
@@ -274,6 +276,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         loggers=loggers,
         build_s=time.perf_counter() - start,
         readout=readout,
+        jacobian=jacobian,
     )
 
 

@@ -432,14 +432,14 @@ class _RunGuard:
                 context = block.GetMyContextFromRoot(root_context)
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
-        if built.readout is not None:  # the fused controller: J from its readout
+        if built.jacobian is not None:  # the fused controller: J from its readout
             fused: Any = built.systems[FUSED_NAME]
             inputs, fused_context = (
                 fused.GetOutputPort(FUSED_INPUTS),
                 fused.GetMyContextFromRoot(root_context),
             )
-            readout = built.readout
-            self._J = lambda t: readout.at(t, inputs.Eval(fused_context))["J"]
+            jacobian = built.jacobian
+            self._J = lambda t: jacobian.at(t, inputs.Eval(fused_context))["J"]
         else:
             ref: Any = built.owners["task_space_reference"]
             J_port, ref_context = ref.GetOutputPort("J"), ref.GetMyContextFromRoot(root_context)

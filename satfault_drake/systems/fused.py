@@ -145,10 +145,12 @@ class Readout:
 
 @dc.dataclass
 class FusedController:
-    """The fused controller: the system the diagram runs, and the readout of its signals."""
+    """The fused controller: the system the diagram runs, the readout of its signals, and
+    one of J alone (the run guard's, once per log period)."""
 
     system: Diagram
     readout: Readout
+    jacobian: Readout | None
 
 
 class FusedOps(StagedOps):
@@ -345,7 +347,10 @@ class _Fusion:
         diagram = builder.Build()
         diagram.set_name(NAME)
         wanted = [(k, e) for k, e in outputs if self.wanted is None or k in self.wanted]
-        return FusedController(diagram, self._readout(wanted, first))
+        J = [(k, e) for k, e in outputs if k == "J"]
+        return FusedController(
+            diagram, self._readout(wanted, first), self._readout(J, first) if J else None
+        )
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
