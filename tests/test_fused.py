@@ -57,8 +57,9 @@ def test_fused_controller_is_one_system_wired_by_the_blocks_port_names(name):
         for system in composed.owners.values()
         for k in range(system.num_output_ports())
     }
-    for port in ("J", "s", "V", "x", "e", "theta_hat"):
+    for port in ("s", "V", "x", "e", "theta_hat"):
         assert readout[port] == sizes[port]
+    assert "J" not in readout and dict(fused.jacobian.signals) == {"J": sizes["J"]}
     # logged: the controller's inputs alone (and the actuator's output when it is apart)
     assert set(fused.loggers) == {"fused_inputs"} | ({"tau_applied"} if sampled else set())
     # fewer systems for the framework to evaluate and invalidate
