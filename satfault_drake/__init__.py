@@ -10,6 +10,7 @@ Ctrl-C while Drake loads is the command's own one-line interruption.
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import types
 from importlib.metadata import PackageNotFoundError, version
@@ -19,6 +20,13 @@ if TYPE_CHECKING:
     from satfault_drake.diagram import BuiltDiagram, build_diagram
     from satfault_drake.scenario import Scenario, ScenarioError, load_scenario
     from satfault_drake.simulate import RunResult, load_log, simulate
+
+# A simulation runs in one thread on small matrices, where BLAS's threads never pay; OpenBLAS
+# (numpy's and scipy's) keeps them spinning after each call, taking a core from the run (on a
+# 2-core machine, 5 % of the 1 kHz run's wall time with scipy imported). One thread, unless the
+# user chose otherwise; it takes effect when this package is imported before numpy (the
+# `satfault` command, a sweep's workers).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 try:
     __version__ = version("satfault-drake")

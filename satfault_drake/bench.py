@@ -258,9 +258,11 @@ def bench_scenario(
         derivative_evaluations=stats["num_derivative_evaluations"],
         steps=stats["num_steps_taken"],
         discrete_updates=stats["num_discrete_updates"],
-        us_per_evaluation=1e6
-        * statistics.median(walls)
-        / max(1, stats["num_derivative_evaluations"]),
+        us_per_evaluation=(
+            1e6 * statistics.median(walls) / stats["num_derivative_evaluations"]
+            if stats["num_derivative_evaluations"]
+            else None  # nothing integrated (a discrete plant)
+        ),
     )
     say(f"{scenario.name}: counting Python callbacks")
     row.update(count_callbacks(scenario))
@@ -389,8 +391,11 @@ def _verdict(
 def _label(row: dict[str, Any]) -> str:
     """A row's scenario and the fields its variant overrides."""
     variant = row.get("variant") or {}
-    if not variant and row.get("backend", "symbolic") != "symbolic":
-        variant = {"backend": row["backend"]}
+    if not variant:  # the fields a --set gave, as far as the row records them
+        if row.get("backend", "symbolic") != "symbolic":
+            variant = {"backend": row["backend"]}
+        if row.get("plant_time_step"):
+            variant = {**variant, "plant_time_step": row["plant_time_step"]}
     fields = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in variant.items())
     return row["scenario"] + (f" ({fields})" if fields else "")
 
@@ -429,7 +434,9 @@ def format_table(report: dict[str, Any]) -> str:
         name = _label(r)
         lines.append(
             f"| {name} | {r['drake_wall_s']:.2f} | {r['build_s']:.3f} | "
-            f"{r['derivative_evaluations']} | {r['us_per_evaluation']:.0f} | {per_eval} | "
+            f"{r['derivative_evaluations']} | "
+            + (f"{r['us_per_evaluation']:.0f}" if r["derivative_evaluations"] else "—")
+            + f" | {per_eval} | "
             + (f"{r['drake_max_dq']:.2e} | " if "drake_max_dq" in r else "— | ")
             + (
                 f"{sc['rtol']:g} | {sc['max_dq']:.2e} | {sc['wall_s']:.2f} | "
