@@ -105,3 +105,19 @@ def test_bench_arms_gives_the_cost_against_the_arms_size(tmp_path):
     assert "| iiwa14_proposed_sat_fault | 7 | 29 |" in result.stdout
     refused = satfault("bench", "--arms", "ideal", "--out", tmp_path / "x.json")
     assert refused.returncode == 2 and not (tmp_path / "x.json").exists()
+
+
+def test_the_package_asks_for_one_blas_thread_unless_the_user_chose():
+    """OpenBLAS's threads spin after each call and take a core from the single-threaded run;
+    importing the package before numpy sets one thread, and a user's setting stays."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, satfault_drake; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "1", out.stderr
+    env["OPENBLAS_NUM_THREADS"] = "3"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "3", out.stderr
