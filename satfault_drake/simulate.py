@@ -14,6 +14,7 @@ import dataclasses as dc
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,13 +23,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from satfault_drake.checks import pre_run_warnings
-from satfault_drake.diagram import (
-    FUSED_INPUTS,
-    FUSED_NAME,
-    LOG_SIGNALS,
-    BuiltDiagram,
-    build_diagram,
-)
+from satfault_drake.diagram import LOG_SIGNALS, BuiltDiagram, build_diagram
 from satfault_drake.files import (
     RUN_FOLDER_FILES,
     ProgressBar,
@@ -41,6 +36,8 @@ from satfault_drake.files import (
 )
 from satfault_drake.robot import condition_number
 from satfault_drake.scenario import Scenario, dump_scenario, load_scenario
+from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
+from satfault_drake.systems.fused import NAME as FUSED_NAME
 
 
 @dc.dataclass
@@ -432,6 +429,7 @@ class _RunGuard:
                 context = block.GetMyContextFromRoot(root_context)
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
+        self._J: Callable[[float], Any]  # J at the time given, from the run's context
         if built.jacobian is not None:  # the fused controller: J from its readout
             fused: Any = built.systems[FUSED_NAME]
             inputs, fused_context = (
