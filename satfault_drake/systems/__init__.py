@@ -9,6 +9,7 @@ from pydrake.systems.framework import System
 from satfault_drake.systems.block import Block, python_system
 from satfault_drake.systems.symbolic import symbolic_system
 
+# The two forms a declared block is generated in (the fused backend composes symbolic ones).
 BACKENDS = {"python": python_system, "symbolic": symbolic_system}
 
 
@@ -19,5 +20,5 @@ def build(block: Block, backend: str = "symbolic", continuous: bool = True) -> S
     # The fused backend fuses the controller's blocks (systems/fused.py); a block it leaves
     # apart is a symbolic one.
     if backend == "python":
-        return python_system(block)
+        return BACKENDS["python"](block)
     return symbolic_system(block, continuous)

@@ -487,17 +487,6 @@ def _vars(exprs: np.ndarray) -> list[sym.Variable]:
     return [next(iter(e.GetVariables())) for e in exprs]
 
 
-def _unique(variables: list[sym.Variable], taken: set[int] | None = None) -> list[sym.Variable]:
-    """The variables with each repeat (or each id in ``taken``) replaced by an unused one (a
-    SymbolicVectorSystem's input variables are distinct; the value is read at its first)."""
-    seen = set(taken or ())
-    out = []
-    for v in variables:
-        out.append(sym.Variable(f"unused_{v.get_name()}") if v.get_id() in seen else v)
-        seen.add(v.get_id())
-    return out
-
-
 def _svs(
     name: str,
     inputs: list[sym.Variable],
