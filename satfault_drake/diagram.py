@@ -25,7 +25,8 @@ actuator:
 
 Law (2) (``ideal``) leaves out the ξ filter, the δ̂ estimator and the compensation; law (6)
 (``aux``) uses the auxiliary filter (5) and no δ̂. In the ``sampled`` time model the estimators'
-states are discrete at the period and a zero-order hold feeds the actuator. With ``backend:
+states are discrete at the period and a zero-order hold feeds the actuator (none when the plant
+is discrete at the period: its step holds the command). With ``backend:
 fused`` the loop's blocks and the monitor are one generated system (``systems/fused.py``, the
 actuator apart behind a hold), wired by the same port names; it takes no device section.
 """
@@ -174,17 +175,18 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
 
     device = [m for key, ms in DEVICE.items() if getattr(scenario, key) is not None for m in ms]
     declared = [declare(module) for module in (*law.blocks, *device)]
+    monitor = declare(MONITOR)
     # Whether the diagram has continuous state (a continuous plant or a continuous block's):
     # without any, the symbolic systems need no constant state and nothing is integrated.
     continuous = scenario.robot.plant_time_step == 0 or any(
-        isinstance(b.state, State) and b.state.period is None for b in (*declared, declare(MONITOR))
+        isinstance(b.state, State) and b.state.period is None for b in (*declared, monitor)
     )
     readout = jacobian = None
     if backend == "fused":  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
         held = period is not None and scenario.robot.plant_time_step != period
         apart = [b for b in declared if held and b.name == "actuator"]
-        fused = [*(b for b in declared if b not in apart), declare(MONITOR)]
+        fused = [*(b for b in declared if b not in apart), monitor]
         # the readout: the log's signals (J apart, for the run guard)
         controller = fused_system(fused, law.sources, period, continuous, LOG_SIGNALS)
         readout, jacobian = controller.readout, controller.jacobian
@@ -223,7 +225,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             feeds["actuator", "tau_cmd"] = systems["actuation"].GetOutputPort("tau_sent")
     _connect_actuation(builder, plant, signal("tau_applied"))
     if backend != "fused":
-        add(declare(MONITOR))
+        add(monitor)
     if "sensing" in systems:  # the controller's blocks see the measured state
         measured = systems["sensing"].GetOutputPort("measured_state")
         for name, system in blocks.items():
