@@ -121,3 +121,22 @@ def test_the_package_asks_for_one_blas_thread_unless_the_user_chose():
     env["OPENBLAS_NUM_THREADS"] = "3"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "3", out.stderr
+
+
+def test_a_discrete_plant_row_gives_its_error_against_the_continuous_plant():
+    """The 1 kHz run on a plant discrete at the period: nothing integrated, and the row says
+    how far its q is from the same run's on the continuous plant (computed, not zero)."""
+    from satfault_drake.bench import bench_scenario, format_table
+    from satfault_drake.scenario import load_scenario
+
+    scenario = load_scenario(
+        scenario_path("fig3_proposed_sat_fault_1khz"),
+        overrides={"backend": "fused", "robot.plant_time_step": 0.001, "duration": 0.5},
+    )
+    row = bench_scenario(scenario, repeats=1, scipy=False)
+    assert row["derivative_evaluations"] == 0 and row["us_per_evaluation"] is None
+    assert row["discrete_updates"] >= 500
+    assert 0 < row["max_dq_vs_continuous_plant"] < 1e-2
+    table = format_table({"import_s": 0.3, "repeats": 1, "rows": [row], "targets": [],
+                          "machine": {"load_average": [0, 0, 0], "cpus": 2}})  # fmt: skip
+    assert "(backend=fused, plant_time_step=0.001)" in table and "against the same run" in table

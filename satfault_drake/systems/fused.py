@@ -371,14 +371,14 @@ class _Fusion:
         return Readout(diagram, [(name, e.size) for name, e in outputs], layout)
 
     def _plan(
-        self, finals: list[sym.Expression], available: list[sym.Variable], name: str
+        self, finals: list[sym.Expression], available: list[sym.Variable]
     ) -> tuple[list[list[tuple[sym.Variable, sym.Expression]]], list[sym.Expression]]:
         """The shared values the ``finals`` need from the ``available`` variables, grouped by
         depth (a value is one level above the deepest value it reads), and the finals.
 
-        A value read at one place only is written into its reader (it is evaluated once either
-        way, and it then costs no variable and no level): each variable a level passes on is
-        copied into every later system's environment, at every evaluation.
+        A value read at one place only, or one cheap enough to repeat (:data:`INLINE_COST`), is
+        written into its readers: it then costs no variable and no level, and each variable a
+        level passes on is copied into every later system's environment at every evaluation.
         """
         defs: dict[int, tuple[sym.Variable, sym.Expression]] = {}
         for variables, exprs in self.ops.stages:  # a stage reads only earlier stages
@@ -432,7 +432,7 @@ class _Fusion:
         """Systems computing the ``finals`` from ``source`` (whose values are the variables
         ``carried``): a level of shared values per depth, each passing on what the levels
         above it read, then one system for the finals; returns the finals' port."""
-        levels, finals = self._plan(finals, carried, name)
+        levels, finals = self._plan(finals, carried)
         for d, level in enumerate(levels):
             above = [e for later in levels[d + 1 :] for _, e in later] + finals
             wanted = {v.get_id() for e in above for v in e.GetVariables()}
