@@ -117,13 +117,15 @@ FULL_REPEATS = 5
 SCIPY_RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10)
 TIGHT = {"method": "DOP853", "rtol": 1e-11, "atol": 1e-13}
 # Rows added to a paper scenario's own when the benchmark runs with no scenario given: the
-# fused backend, and the 1 kHz run with the plant discrete at the controller's period.
+# fused and compiled backends, and the 1 kHz run with the plant discrete at the controller's
+# period. The compiled rows are left out (said on stderr) on a machine with no C compiler.
 VARIANTS: dict[str, tuple[dict[str, Any], ...]] = {
-    "fig3_proposed_sat_fault": ({"backend": "fused"},),
-    "fig1_law6_saturation": ({"backend": "fused"},),
+    "fig3_proposed_sat_fault": ({"backend": "fused"}, {"backend": "compiled"}),
+    "fig1_law6_saturation": ({"backend": "fused"}, {"backend": "compiled"}),
     "fig3_proposed_sat_fault_1khz": (
         {"backend": "fused"},
         {"backend": "fused", "robot.plant_time_step": 0.001},
+        {"backend": "compiled", "robot.plant_time_step": 0.001},
     ),
 }
 # The project's speed targets (must, aim): ratio Drake/scipy for the proposed continuous run,
@@ -334,11 +336,16 @@ def run_bench(
     """The benchmark over scenario files: rows, import time, target verdicts. ``variants``:
     by file stem, the extra rows of a scenario (fields each overrides, e.g. VARIANTS)."""
     from satfault_drake.scenario import load_scenario
+    from satfault_drake.systems.compiled import compiler
 
     rows: list[dict[str, Any]] = []
     tight: dict[tuple[str, float], Any] = {}
     for path in scenario_files:
         for variant in ({}, *(variants or {}).get(Path(path).stem, ())):
+            if variant.get("backend") == "compiled" and compiler() is None:
+                print(f"bench: {Path(path).stem} {variant}: left out, no C compiler",
+                      file=sys.stderr)  # fmt: skip
+                continue
             scenario = load_scenario(path, overrides={**(overrides or {}), **variant})
             rows.append(
                 bench_scenario(

@@ -763,14 +763,15 @@ def make_parser() -> argparse.ArgumentParser:
         "(solve_ivp RK45) at the loosest tolerance that is as accurate; the ratio, the "
         "real-time factor, and the project's speed targets (must and aim) met or not. Prints a "
         "Markdown table and writes the report as JSON. With no scenario: the quick benchmark "
-        "(the paper scenarios but law (6), 5 s each, 3 repeats, with rows for the fused "
-        "backend and for the 1 kHz run on a plant discrete at the period); --full: the five "
+        "(the paper scenarios but law (6), 5 s each, 3 repeats, with rows for the fused and "
+        "compiled backends and for the 1 kHz run on a plant discrete at the period); --full: "
+        "the five "
         "paper scenarios as their files give them (30 s), with the same rows, 5 repeats. "
         "Progress goes to stderr.",
         "examples:\n  satfault bench --out runs/bench.json\n"
         "  satfault bench --full --out runs/bench_full.json\n"
         "  satfault bench fig3_proposed_sat_fault --repeats 5 --out runs/b.json\n"
-        "  satfault bench fig3_proposed_sat_fault --set backend=fused --out runs/b.json\n"
+        "  satfault bench fig3_proposed_sat_fault --set backend=compiled --out runs/b.json\n"
         "  satfault bench ideal --set simulator.accuracy=1e-5 --out runs/b.json",
     )
     bench.add_argument(

@@ -29,6 +29,7 @@ states are discrete at the period and a zero-order hold feeds the actuator (none
 is discrete at the period: its step holds the command). With ``backend:
 fused`` the loop's blocks and the monitor are one generated system (``systems/fused.py``, the
 actuator apart behind a hold), wired by the same port names; it takes no device section.
+``backend: compiled`` is the same system with its loop compiled (``systems/compiled.py``).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ from pydrake.systems.primitives import (
 
 from satfault_drake.checks import check_against_robot
 from satfault_drake.robot import RobotModel, add_robot
-from satfault_drake.scenario import Scenario
+from satfault_drake.scenario import FUSED_BACKENDS, Scenario
 from satfault_drake.systems import (
     actuation,
     actuator,
@@ -182,13 +183,15 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         isinstance(b.state, State) and b.state.period is None for b in (*declared, monitor)
     )
     readout = jacobian = None
-    if backend == "fused":  # one system for the controller and the monitor (the actuator
+    if backend in FUSED_BACKENDS:  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
         held = period is not None and scenario.robot.plant_time_step != period
         apart = [b for b in declared if held and b.name == "actuator"]
         fused = [*(b for b in declared if b not in apart), monitor]
         # the readout: the log's signals (J apart, for the run guard)
-        controller = fused_system(fused, law.sources, period, continuous, LOG_SIGNALS)
+        controller = fused_system(
+            fused, law.sources, period, continuous, LOG_SIGNALS, backend == "compiled"
+        )
         readout, jacobian = controller.readout, controller.jacobian
         system = builder.AddSystem(controller.system)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system
@@ -224,7 +227,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             feeds["actuation", "tau_held"] = held
             feeds["actuator", "tau_cmd"] = systems["actuation"].GetOutputPort("tau_sent")
     _connect_actuation(builder, plant, signal("tau_applied"))
-    if backend != "fused":
+    if backend not in FUSED_BACKENDS:
         add(monitor)
     if "sensing" in systems:  # the controller's blocks see the measured state
         measured = systems["sensing"].GetOutputPort("measured_state")

@@ -528,9 +528,11 @@ class RobotModel:
             self._fast = (model, *model.point_on(self._ee))
 
     def check_backend(self, backend: str) -> None:
-        """Refuses the ``symbolic`` and ``fused`` backends (symbolic expressions) for an arm
-        whose regressor has no symbolic form."""
-        if backend in ("symbolic", "fused") and not getattr(self.regressor, "symbolic", True):
+        """Refuses the ``symbolic``, ``fused`` and ``compiled`` backends (symbolic
+        expressions) for an arm whose regressor has no symbolic form."""
+        if backend in ("symbolic", "fused", "compiled") and not getattr(
+            self.regressor, "symbolic", True
+        ):
             raise ScenarioError(
                 f"backend: {backend!r} is not allowed for this arm (n = {self.n} joints); its "
                 "regressor is numeric (Newton–Euler): use backend: python"

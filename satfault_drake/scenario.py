@@ -45,7 +45,9 @@ LAWS = ("ideal", "aux", "proposed")
 QR_DDOT_FORMS = ("exact", "paper")
 SIGN_FUNCTIONS = ("sgn", "tanh")
 TIME_MODELS = ("continuous", "sampled")
-BACKENDS = ("symbolic", "python", "fused")
+BACKENDS = ("symbolic", "python", "fused", "compiled")
+# The backends that fuse the controller's blocks into one system (systems/fused.py).
+FUSED_BACKENDS = ("fused", "compiled")
 # At most this many logged samples (duration / log_period): the log is held in memory.
 MAX_LOG_SAMPLES = 10_000_000
 
@@ -574,8 +576,10 @@ class Scenario:
     # How the blocks run: `symbolic`, each block's equation as a Drake SymbolicVectorSystem
     # evaluated in C++ (fast); `python`, each block a Python LeafSystem (readable, for
     # stepping through a block); `fused`, the controller's blocks composed into a few
-    # SymbolicVectorSystems (fastest; one system, not one per block, for sweeps and
-    # benchmarks). All are generated from each block's one declaration (systems/block.py).
+    # SymbolicVectorSystems (one system, not one per block, for sweeps and benchmarks);
+    # `compiled`, the fused loop compiled to machine code by the machine's C compiler when the
+    # diagram is built (fastest; needs cc, gcc or clang). All are generated from each block's
+    # one declaration (systems/block.py).
     backend: str = "symbolic"
     # Simulated duration [s].
     duration: float = 30.0
@@ -601,6 +605,16 @@ class Scenario:
             f"each in [0, controller.delta_hat_max = {c.delta_hat_max}]",
         )
         _one_of("backend", self.backend, BACKENDS)
+        if self.backend == "compiled":
+            from satfault_drake.systems.compiled import compiler
+
+            _require(
+                compiler() is not None,
+                "backend",
+                self.backend,
+                "compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC) and none "
+                "was found: use fused",
+            )
         self.time_model.check("time_model")
         _require(
             math.isfinite(self.duration) and self.duration > 0,
@@ -660,10 +674,10 @@ class Scenario:
             )
         for name in ("sensing", "friction", "actuation"):
             _require(
-                self.backend != "fused" or getattr(self, name) is None,
+                self.backend not in FUSED_BACKENDS or getattr(self, name) is None,
                 "backend",
                 self.backend,
-                f"the fused backend has no device blocks: drop `{name}:` or use symbolic",
+                f"the {self.backend} backend has no device blocks: drop `{name}:` or use symbolic",
             )
 
     def check_sizes(self, sizes: Sizes) -> None:

@@ -1,5 +1,6 @@
 """The fused backend: the controller's blocks composed from their declarations into a few
-SymbolicVectorSystems (satfault_drake/systems/fused.py) run the composed diagram's closed loop.
+SymbolicVectorSystems (satfault_drake/systems/fused.py) run the composed diagram's closed loop;
+the compiled backend (the same loop compiled, tests/test_compiled.py) passes the same goldens.
 
 Both evaluate the same expressions, grouped differently, so they agree at rounding level; the
 adaptive integrator can turn that into different step sizes, so the runs are held to the golden
@@ -119,7 +120,7 @@ def test_fused_run_guard_sees_a_diverging_estimate():
     assert "theta_hat" in result.summary["reason"]
 
 
-@pytest.mark.parametrize("backend", ["symbolic", "fused"])
+@pytest.mark.parametrize("backend", ["symbolic", "fused", "compiled"])
 def test_the_run_guard_stops_a_discrete_loop_between_its_advances(backend):
     """With nothing integrated the guard runs between advances of one log period (no
     monitor): a diverging estimate still stops the run within one log period."""
@@ -162,11 +163,12 @@ FUSED_GOLDEN = {
 }
 
 
+@pytest.mark.parametrize("backend", ["fused", "compiled"])
 @pytest.mark.parametrize("name", sorted(FUSED_GOLDEN))
-def test_the_fused_backend_passes_the_goldens(name):
+def test_the_fused_backend_passes_the_goldens(name, backend):
     reference = golden.load_golden(name, ROOT / "tests" / "golden")
     duration = FUSED_GOLDEN[name]
-    over = {"backend": "fused"} | ({"duration": duration} if duration else {})
+    over = {"backend": backend} | ({"duration": duration} if duration else {})
     scenario = load_scenario(scenario_path(name), overrides=over)
     log = run_simulation(scenario, warnings=[]).log
     if duration:
@@ -176,20 +178,22 @@ def test_the_fused_backend_passes_the_goldens(name):
     assert passed, report
 
 
-def test_every_scenario_the_fused_backend_can_run_is_in_its_golden_test():
+@pytest.mark.parametrize("backend", ["fused", "compiled"])
+def test_every_scenario_the_fused_backend_can_run_is_in_its_golden_test(backend):
     from satfault_drake.scenario import ScenarioError
 
     runnable = set()
     for name in golden.scenario_names(ROOT / "diagrams"):
         try:
-            build_diagram(load_scenario(scenario_path(name), overrides={"backend": "fused"}))
+            build_diagram(load_scenario(scenario_path(name), overrides={"backend": backend}))
         except ScenarioError:
             continue
         runnable.add(name)
     assert runnable == set(FUSED_GOLDEN)
 
 
-def test_the_fused_backend_is_refused_for_an_arm_with_a_numeric_regressor(tmp_path):
+@pytest.mark.parametrize("backend", ["fused", "compiled"])
+def test_the_fused_backend_is_refused_for_an_arm_with_a_numeric_regressor(tmp_path, backend):
     """The 7-joint arm's regressor is Newton–Euler (numeric): one line, exit 2, nothing run."""
     import subprocess
     import sys
@@ -197,12 +201,12 @@ def test_the_fused_backend_is_refused_for_an_arm_with_a_numeric_regressor(tmp_pa
     out = tmp_path / "run"
     proc = subprocess.run(
         [sys.executable, "-m", "satfault_drake", "run", "iiwa14_proposed_sat_fault",
-         "--set", "backend=fused", "--out", str(out)],
+         "--set", f"backend={backend}", "--out", str(out)],
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.strip().splitlines() == [
-        "satfault: error: backend: 'fused' is not allowed for this arm (n = 7 joints); its "
+        f"satfault: error: backend: '{backend}' is not allowed for this arm (n = 7 joints); its "
         "regressor is numeric (Newton–Euler): use backend: python"
     ]
     assert not out.exists()

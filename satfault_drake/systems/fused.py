@@ -77,6 +77,7 @@ def fused_system(
     period: float | None = None,
     continuous: bool = True,
     signals: tuple[str, ...] | None = None,
+    compiled: bool = False,
 ) -> FusedController:
     """The blocks as one fused controller (see the module docstring).
 
@@ -88,11 +89,13 @@ def fused_system(
     produce (the plant's ``state``) are the system's input ports; its outputs are what the
     loop and the run guard read (the actuation, the estimators' states) and ``fused_inputs``,
     for the log; the readout gives the other signals from that (those named in ``signals``,
-    default all).
+    default all). With ``compiled`` the loop's system (``hot``) is one compiled function
+    (:mod:`satfault_drake.systems.compiled`); the readouts stay symbolic.
     """
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
         fusion = _Fusion(blocks, sources, period, continuous or period is None)
         fusion.wanted = signals
+        fusion.compiled = compiled
         return fusion.build()
 
 
@@ -186,6 +189,7 @@ class _Fusion:
         self.blocks, self.sources, self.period = list(blocks), dict(sources), period
         self.continuous = continuous
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
+        self.compiled = False  # the loop as one compiled function (systems/compiled.py)
         self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -433,6 +437,8 @@ class _Fusion:
         ``carried``): a level of shared values per depth, each passing on what the levels
         above it read, then one system for the finals; returns the finals' port."""
         levels, finals = self._plan(finals, carried)
+        if self.compiled and name == "hot":  # the loop as one compiled function
+            return self._compiled(builder, name, levels, finals, source, carried)
         for d, level in enumerate(levels):
             above = [e for later in levels[d + 1 :] for _, e in later] + finals
             wanted = {v.get_id() for e in above for v in e.GetVariables()}
@@ -443,6 +449,30 @@ class _Fusion:
             builder.Connect(source, system.get_input_port())
             source, carried = system.get_output_port(), keep + [v for v, _ in level]
         system = _svs(f"{NAME}_{name}", carried, finals, self.t, constant)
+        builder.AddSystem(system)
+        builder.Connect(source, system.get_input_port())
+        return system.get_output_port()
+
+    def _compiled(
+        self,
+        builder: DiagramBuilder,
+        name: str,
+        levels: list[list[tuple[sym.Variable, sym.Expression]]],
+        finals: list[sym.Expression],
+        source: OutputPort,
+        carried: list[sym.Variable],
+    ) -> OutputPort:
+        """The planned values as one compiled function in one system (systems/compiled.py)."""
+        from satfault_drake.systems import compiled
+
+        code = compiled.c_source(carried, self.t, levels, finals)
+        timed = any(
+            v.get_id() == self.t.get_id()
+            for e in [*finals, *(e for level in levels for _, e in level)]
+            for v in e.GetVariables()
+        )
+        kernel = compiled.compile_kernel(code)
+        system = compiled.CompiledSystem(f"{NAME}_{name}", kernel, len(carried), len(finals), timed)
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
         return system.get_output_port()

@@ -1,0 +1,254 @@
+"""The fused controller's loop compiled to machine code (``backend: compiled``).
+
+The same expressions as ``backend: fused`` (:mod:`satfault_drake.systems.fused` composes
+the blocks' declarations and plans the shared values), written out as one C function by
+:func:`c_source` and compiled by the machine's C compiler when the diagram is built. Drake's
+``SymbolicVectorSystem`` walks each expression tree at every evaluation (about 770 nodes, 300
+``std::pow`` calls and 350 map lookups for the fig3 loop); the compiled function is the
+same arithmetic as straight-line code. pydrake 1.51 binds no ``symbolic::CodeGen`` and its wheel
+has no C++ headers, so the generator here is the project's own and the function is called
+from one Python ``LeafSystem`` (:class:`CompiledSystem`) through ``ctypes``: one crossing
+into Python per evaluation of the loop, where the fused backend has none.
+
+What changes against the interpreted expressions:
+
+- the operations are the same IEEE operations in the same order except where Drake's
+  interpreter groups a product or sum differently (a coefficient times a product), so the
+  values agree to rounding (a few units in the last place), not bit for bit;
+- Drake's interpreter throws on a division by zero, the square root or logarithm of a
+  negative number, and a NaN; the compiled function gives IEEE's inf or NaN there, and the
+  run guard stops a run whose state is not finite;
+- it needs a C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH) when the
+  diagram is built. The source and the library are written to a private temporary folder
+  that is removed once the library is loaded (nothing is written anywhere else), and a
+  compiled kernel is kept in memory for the process, by its source's hash.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pydrake.symbolic as sym
+from pydrake.systems.framework import BasicVector, Context, LeafSystem
+
+K = sym.ExpressionKind
+F = sym.FormulaKind
+COMPILE_TIMEOUT_S = 120.0  # a kernel of the 7-joint arm's loop compiles in a few seconds
+CFLAGS = ("-O2", "-fno-math-errno", "-fPIC", "-shared")  # no -ffast-math: IEEE arithmetic
+
+_UNARY = {
+    K.Abs: "fabs",
+    K.Exp: "exp",
+    K.Log: "log",
+    K.Sqrt: "sqrt",
+    K.Sin: "sin",
+    K.Cos: "cos",
+    K.Tan: "tan",
+    K.Asin: "asin",
+    K.Acos: "acos",
+    K.Atan: "atan",
+    K.Sinh: "sinh",
+    K.Cosh: "cosh",
+    K.Tanh: "tanh",
+    K.Ceil: "ceil",
+    K.Floor: "floor",
+}
+_RELATION = {F.Eq: "==", F.Neq: "!=", F.Gt: ">", F.Geq: ">=", F.Lt: "<", F.Leq: "<="}
+_KERNELS: dict[str, Callable] = {}  # source hash -> the loaded function, for this process
+
+
+class CompilerMissingError(RuntimeError):
+    """No C compiler on this machine (``backend: compiled`` needs one)."""
+
+
+def compiler() -> str | None:
+    """The C compiler ``backend: compiled`` uses: ``$CC``, else the first of cc, gcc and clang
+    on the PATH; None when there is none."""
+    names = [os.environ["CC"]] if os.environ.get("CC") else ["cc", "gcc", "clang"]
+    for name in names:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+class _Writer:
+    """C statements for expressions, one local per shared value (identical subexpressions
+    are written once)."""
+
+    def __init__(self, names: dict[int, str]) -> None:
+        self.names = dict(names)  # variable id -> its C name
+        self.lines: list[str] = []
+        self._seen: dict[str, str] = {}  # an expression's text -> its local
+
+    def local(self, e: sym.Expression) -> str:
+        """``e`` as a C local (written once for identical expressions); its name."""
+        key = e.to_string()  # (pydrake's Expression is not hashable)
+        if key not in self._seen:
+            value = self.expr(e)
+            self._seen[key] = name = f"s{len(self.lines)}"
+            self.lines.append(f"  const double {name} = {value};")
+        return self._seen[key]
+
+    def expr(self, e: sym.Expression) -> str:
+        kind = e.get_kind()
+        if kind == K.Constant:
+            return _number(e.Evaluate())
+        if kind == K.Var:
+            return self.names[next(iter(e.GetVariables())).get_id()]
+        _, args = e.Unapply()
+        if kind in (K.Add, K.Mul):  # args: the constant, then the terms (factors)
+            op = " + " if kind == K.Add else " * "
+            return "(" + op.join(self.arg(a) for a in args) + ")"
+        if kind == K.Div:
+            return f"({self.arg(args[0])} / {self.arg(args[1])})"
+        if kind == K.Pow:
+            return f"pow({self.arg(args[0])}, {self.arg(args[1])})"
+        if kind == K.Atan2:
+            return f"atan2({self.arg(args[0])}, {self.arg(args[1])})"
+        if kind in _UNARY:
+            return f"{_UNARY[kind]}({self.arg(args[0])})"
+        if kind == K.Max:  # std::max(a, b): (a < b) ? b : a
+            a, b = self.arg(args[0]), self.arg(args[1])
+            return f"({a} < {b} ? {b} : {a})"
+        if kind == K.Min:  # std::min(a, b): (b < a) ? b : a
+            a, b = self.arg(args[0]), self.arg(args[1])
+            return f"({b} < {a} ? {b} : {a})"
+        if kind == K.IfThenElse:
+            cond = self.formula(args[0])
+            return f"({cond} ? {self.arg(args[1])} : {self.arg(args[2])})"
+        if kind == K.NaN:
+            return "NAN"
+        raise ValueError(f"compiled: an expression of kind {kind} cannot be compiled: {e}")
+
+    def arg(self, a: object) -> str:
+        if isinstance(a, sym.Expression):
+            # a subexpression other than a leaf gets its own local, so that a value the
+            # expressions share is computed once
+            if a.get_kind() in (K.Var, K.Constant):
+                return self.expr(a)
+            return self.local(a)
+        return _number(float(a))  # type: ignore[arg-type]
+
+    def formula(self, f: sym.Formula) -> str:
+        kind = f.get_kind()
+        if kind == F.True_:
+            return "1"
+        if kind == F.False_:
+            return "0"
+        _, args = f.Unapply()
+        if kind in _RELATION:
+            return f"({self.arg(args[0])} {_RELATION[kind]} {self.arg(args[1])})"
+        if kind in (F.And, F.Or):
+            op = " && " if kind == F.And else " || "
+            return "(" + op.join(self.formula(a) for a in args) + ")"
+        if kind == F.Not:
+            return f"(!{self.formula(args[0])})"
+        raise ValueError(f"compiled: a formula of kind {kind} cannot be compiled: {f}")
+
+
+def _number(x: float) -> str:
+    if np.isnan(x):
+        return "NAN"
+    if np.isinf(x):
+        return "INFINITY" if x > 0 else "(-INFINITY)"
+    return repr(float(x))
+
+
+def c_source(
+    inputs: Sequence[sym.Variable],
+    time: sym.Variable,
+    levels: Sequence[Sequence[tuple[sym.Variable, sym.Expression]]],
+    outputs: Sequence[sym.Expression],
+) -> str:
+    """The C function ``void loop(const double *u, double t, double *y)``: ``y`` the
+    ``outputs`` from the ``inputs`` ``u`` and the time ``t``, the shared values of ``levels``
+    (each level reads only the levels before it) computed first, each once."""
+    names = {v.get_id(): f"u[{k}]" for k, v in enumerate(inputs)}
+    names[time.get_id()] = "t"
+    writer = _Writer(names)
+    for level in levels:
+        for v, e in level:
+            writer.names[v.get_id()] = writer.local(e) if _compound(e) else writer.expr(e)
+    results = [writer.expr(e) if not _compound(e) else writer.local(e) for e in outputs]
+    body = writer.lines + [f"  y[{k}] = {r};" for k, r in enumerate(results)]
+    return "\n".join(
+        [
+            "/* generated by satfault_drake.systems.compiled; the fused controller's loop */",
+            "#include <math.h>",
+            "void loop(const double *u, double t, double *y) {",
+            "  (void)t;",
+            *body,
+            "}",
+            "",
+        ]
+    )
+
+
+def _compound(e: sym.Expression) -> bool:
+    return e.get_kind() not in (K.Var, K.Constant)
+
+
+def compile_kernel(source: str) -> Callable:
+    """The ``loop`` function of the C ``source``, compiled and loaded (kept for the process
+    by the source's hash). Raises CompilerMissingError when there is no C compiler, RuntimeError
+    with the compiler's first error line when it fails."""
+    key = hashlib.sha256(source.encode()).hexdigest()
+    if key in _KERNELS:
+        return _KERNELS[key]
+    cc = compiler()
+    if cc is None:
+        raise CompilerMissingError(
+            "backend compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC); "
+            "none was found: use backend fused"
+        )
+    with tempfile.TemporaryDirectory(prefix="satfault-kernel-") as folder:
+        c_file, library = os.path.join(folder, "loop.c"), os.path.join(folder, "loop.so")
+        with open(c_file, "w") as f:
+            f.write(source)
+        done = subprocess.run(
+            [cc, *CFLAGS, "-o", library, c_file, "-lm"],
+            capture_output=True,
+            text=True,
+            timeout=COMPILE_TIMEOUT_S,
+        )
+        if done.returncode != 0:
+            first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
+            raise RuntimeError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
+        function = ctypes.CDLL(library).loop  # loaded: the file may go
+    function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    function.restype = None
+    _KERNELS[key] = function
+    return function
+
+
+class CompiledSystem(LeafSystem):
+    """A stateless system whose one output is a compiled function of its one input and the
+    time (:func:`c_source`)."""
+
+    def __init__(self, name: str, kernel: Callable, inputs: int, outputs: int, time: bool):
+        super().__init__()
+        self.set_name(name)
+        self._kernel = kernel
+        self._u_port = self.DeclareVectorInputPort("u0", inputs)
+        self._u = np.zeros(inputs)  # the kernel reads u from here, writes y there
+        self._y = np.zeros(outputs)
+        self._u_ptr, self._y_ptr = self._u.ctypes.data, self._y.ctypes.data
+        tickets = {self.input_port_ticket(self._u_port.get_index())}
+        if time:
+            tickets.add(self.time_ticket())
+        self._y_port = self.DeclareVectorOutputPort(
+            "y0", outputs, self._calc, prerequisites_of_calc=tickets
+        )
+
+    def _calc(self, context: Context, output: BasicVector) -> None:
+        self._u[:] = self._u_port.Eval(context)
+        self._kernel(self._u_ptr, context.get_time(), self._y_ptr)
+        output.SetFromVector(self._y)

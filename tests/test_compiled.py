@@ -1,0 +1,164 @@
+"""The compiled backend: the fused controller's loop written out as C by the project's own
+generator (satfault_drake/systems/compiled.py), compiled by the machine's C compiler, and
+called from one Python LeafSystem.
+
+The generator is checked against Drake's own evaluation of each kind of expression; the
+backend against the fused backend's runs (the same expressions, so the same logs up to
+rounding) and against the goldens (tests/test_fused.py runs every scenario the fused backends
+can run on both).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pydrake.symbolic as sym
+import pytest
+from conftest import BACKEND_CASES, assert_backends_agree, scenario_path
+
+from satfault_drake.bench import count_callbacks
+from satfault_drake.diagram import build_diagram
+from satfault_drake.scenario import ScenarioError, load_scenario
+from satfault_drake.simulate import run_simulation
+from satfault_drake.systems import compiled
+
+x, y, z = (sym.Variable(name) for name in "xyz")
+t = sym.Variable("t")
+# Every kind of expression and formula the generator writes, each next to the inputs where
+# it is defined (x, y in (0.1, 0.9), z in (-2, 2)).
+EXPRESSIONS = [
+    3.5 + 2 * x - 0.25 * y * z,
+    -1.5 * x**2 * y**3 / (1 + z**2),
+    sym.pow(x, y) + sym.pow(y, -0.5),
+    sym.abs(z) + sym.exp(z) + sym.log(x) + sym.sqrt(y),
+    sym.sin(z) * sym.cos(x) - sym.tan(y),
+    sym.asin(x) + sym.acos(y) + sym.atan(z) + sym.atan2(z, x),
+    sym.sinh(z) + sym.cosh(z) * sym.tanh(z),
+    sym.ceil(3 * z) - sym.floor(3 * z) + sym.min(x, y) * sym.max(y, z),
+    sym.if_then_else(z > 0, x, y) + sym.if_then_else(z <= x, 2.0, -2.0),
+    sym.if_then_else(sym.logical_and(z >= 0, x < y), 1.0, 0.0),
+    sym.if_then_else(sym.logical_or(sym.logical_not(z == 0), x != y), t, -t),
+    sym.Expression(7.25),
+    sym.Expression(y),
+]
+
+
+def _kernel(outputs, levels=()):  # noqa: ANN001, ANN202
+    source = compiled.c_source([x, y, z], t, list(levels), list(outputs))
+    return compiled.compile_kernel(source)
+
+
+def _call(kernel, u, time, size):  # noqa: ANN001, ANN202
+    u = np.ascontiguousarray(u, dtype=float)
+    out = np.zeros(size)
+    kernel(u.ctypes.data, time, out.ctypes.data)
+    return out
+
+
+def test_the_generated_c_gives_drakes_values_for_every_kind_of_expression():
+    kernel = _kernel(EXPRESSIONS)
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        u = np.array([rng.uniform(0.1, 0.9), rng.uniform(0.1, 0.9), rng.uniform(-2, 2)])
+        time = rng.uniform(0, 10)
+        env = {x: u[0], y: u[1], z: u[2], t: time}
+        expected = np.array([e.Evaluate(env) for e in EXPRESSIONS])
+        got = _call(kernel, u, time, len(EXPRESSIONS))
+        np.testing.assert_allclose(got, expected, rtol=1e-14, atol=1e-15)
+
+
+def test_the_branches_and_min_max_follow_drake_at_their_switch_points():
+    kernel = _kernel(EXPRESSIONS)
+    for u in ([0.5, 0.5, 0.0], [0.3, 0.7, 0.3], [0.7, 0.3, 0.7]):  # z = 0, z = x, x = y ...
+        env = {x: u[0], y: u[1], z: u[2], t: 1.0}
+        expected = np.array([e.Evaluate(env) for e in EXPRESSIONS])
+        np.testing.assert_allclose(_call(kernel, u, 1.0, len(EXPRESSIONS)), expected, rtol=1e-14)
+
+
+def test_shared_values_of_the_levels_are_computed_first_and_read_by_name():
+    a, b = sym.Variable("a"), sym.Variable("b")
+    levels = [[(a, sym.sin(x) + y)], [(b, a * a + z)]]
+    kernel = _kernel([a + b, b * 2, sym.Expression(a)], levels)
+    u = np.array([0.3, 0.4, -1.2])
+    av = np.sin(0.3) + 0.4
+    bv = av * av - 1.2
+    np.testing.assert_allclose(_call(kernel, u, 0.0, 3), [av + bv, 2 * bv, av], rtol=1e-15)
+
+
+def test_a_division_by_zero_gives_ieee_inf_where_drakes_interpreter_throws():
+    """The difference the module docstring states: the run guard then sees a non-finite
+    value, where the interpreted backends stop with Drake's error."""
+    e = 1.0 / x
+    with pytest.raises(RuntimeError):
+        e.Evaluate({x: 0.0})
+    assert _call(_kernel([e]), [0.0, 0.5, 0.5], 0.0, 1)[0] == np.inf
+
+
+def test_a_compiler_error_is_reported_in_one_line():
+    with pytest.raises(RuntimeError, match=r"^backend compiled: \S+ failed: .*error"):
+        compiled.compile_kernel("this is not C")
+
+
+def test_a_kernel_is_compiled_once_per_process():
+    source = compiled.c_source([x, y, z], t, [], [x + y + z + 0.125])
+    assert compiled.compile_kernel(source) is compiled.compile_kernel(source)
+
+
+@pytest.mark.parametrize("case", BACKEND_CASES)
+def test_compiled_gives_the_fused_controllers_log(case):
+    assert_backends_agree(case, ("fused", "compiled"), duration=0.3)
+
+
+def test_the_compiled_loop_is_the_fused_controllers_with_one_compiled_system():
+    scenario = load_scenario(
+        scenario_path("fig3_proposed_sat_fault"), overrides={"backend": "compiled"}
+    )
+    built = build_diagram(scenario)
+    controller = built.systems["fused_controller"]
+    kinds = [type(s).__name__ for s in controller.GetSystems()]
+    assert kinds.count("CompiledSystem") == 1
+    assert "SymbolicVectorSystem" not in kinds  # the readouts are apart, run after the run
+    # one Python call per evaluation: the compiled function's
+    assert count_callbacks(scenario, 0.05)["callbacks_per_evaluation"] == pytest.approx(1.0)
+
+
+def test_the_compiled_loop_runs_on_a_discrete_plant_as_the_symbolic_blocks_do():
+    over = {"robot.plant_time_step": 0.001, "duration": 0.3}
+    logs = {}
+    for backend in ("symbolic", "compiled"):
+        scenario = load_scenario(
+            scenario_path("fig3_proposed_sat_fault_1khz"), overrides={**over, "backend": backend}
+        )
+        result = run_simulation(scenario, warnings=[])
+        assert result.summary["status"] == "completed"
+        assert result.summary["stats"]["num_derivative_evaluations"] == 0
+        logs[backend] = result.log
+    for name in ("q", "v", "tau_cmd", "tau_applied", "theta_hat", "V"):
+        np.testing.assert_allclose(logs["compiled"][name], logs["symbolic"][name], rtol=1e-9,
+                                   atol=1e-9, err_msg=name)  # fmt: skip
+
+
+def test_without_a_c_compiler_the_compiled_backend_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "run"
+    env = {"PATH": "/nonexistent", "CC": "no-such-compiler", "HOME": str(tmp_path)}
+    proc = subprocess.run(
+        [sys.executable, "-m", "satfault_drake", "run", "fig3_proposed_sat_fault",
+         "--set", "backend=compiled", "--out", str(out)],
+        capture_output=True, text=True, timeout=120, env=env,
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    [line] = proc.stderr.strip().splitlines()
+    assert line.startswith("satfault: error: backend:") and "C compiler" in line, line
+    assert "use fused" in line
+    assert not out.exists()
+
+
+def test_the_compiler_is_cc_unless_the_user_names_one(monkeypatch):
+    monkeypatch.setenv("CC", "no-such-compiler")
+    assert compiled.compiler() is None  # the one named, or none: never another
+    with pytest.raises(ScenarioError, match="C compiler"):
+        load_scenario(scenario_path("ideal"), overrides={"backend": "compiled"})
+    monkeypatch.delenv("CC")
+    assert compiled.compiler() is not None  # this machine has one (the suite runs here)
