@@ -25,6 +25,7 @@ import numpy as np
 from satfault_drake.files import not_allowed
 from satfault_drake.robot import RobotModel
 from satfault_drake.scenario import Scenario, ScenarioError, Sizes, condition_warnings
+from satfault_drake.systems.compiled import compiler
 from satfault_drake.systems.desired_trajectory import desired, trajectory_arrays
 
 # Spacing of the checked points of the desired path [s], at most this many points.
@@ -35,13 +36,23 @@ REACH_TOL = 1e-6
 
 
 def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
-    """The checks that need the arm: the backend it allows, each list's size, p <= n, the start
-    away from a singularity. An empty ``actuator.u_max`` is filled in here with the URDF's
-    effort limits (so the run's scenario.yaml records them).
+    """The checks that need the arm or the machine: the backend they allow (``compiled``
+    needs a C compiler), each list's size, p <= n, the start away from a singularity. An empty
+    ``actuator.u_max`` is filled in here with the URDF's effort limits (so the run's
+    scenario.yaml records them).
 
     Raises :class:`ScenarioError`, one line naming the field.
     """
     robot.check_backend(scenario.backend)
+    if scenario.backend == "compiled" and compiler() is None:
+        raise ScenarioError(
+            not_allowed(
+                "backend",
+                scenario.backend,
+                "compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC) and none "
+                "was found: use fused",
+            )
+        )
     if not scenario.actuator.u_max:  # [] takes the URDF's effort limits (refused where missing)
         scenario.actuator.u_max = robot.effort_limits(field="actuator.u_max")
     n, p, w = robot.n, robot.p, robot.w

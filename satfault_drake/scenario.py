@@ -605,16 +605,6 @@ class Scenario:
             f"each in [0, controller.delta_hat_max = {c.delta_hat_max}]",
         )
         _one_of("backend", self.backend, BACKENDS)
-        if self.backend == "compiled":
-            from satfault_drake.systems.compiled import compiler
-
-            _require(
-                compiler() is not None,
-                "backend",
-                self.backend,
-                "compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC) and none "
-                "was found: use fused",
-            )
         self.time_model.check("time_model")
         _require(
             math.isfinite(self.duration) and self.duration > 0,

@@ -158,7 +158,8 @@ def test_without_a_c_compiler_the_compiled_backend_is_refused_in_one_line(tmp_pa
 def test_the_compiler_is_cc_unless_the_user_names_one(monkeypatch):
     monkeypatch.setenv("CC", "no-such-compiler")
     assert compiled.compiler() is None  # the one named, or none: never another
-    with pytest.raises(ScenarioError, match="C compiler"):
-        load_scenario(scenario_path("ideal"), overrides={"backend": "compiled"})
+    scenario = load_scenario(scenario_path("ideal"), overrides={"backend": "compiled"})
+    with pytest.raises(ScenarioError, match="^backend: .*C compiler"):
+        build_diagram(scenario)
     monkeypatch.delenv("CC")
     assert compiled.compiler() is not None  # this machine has one (the suite runs here)
