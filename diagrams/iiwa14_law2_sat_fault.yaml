@@ -5,9 +5,10 @@
 # saturation law (2) bangs every joint between ±ū, and the continuous loop is so stiff that
 # 0.3 s took over 2 minutes of wall time; sampled, the plant is integrated between samples
 # under a held torque.
-# It does not track: the torques bang between ±ū on every joint, Θ̂ winds up (‖Θ̂‖ ≈ 1.2e6) and
-# over 30 s the run stops as `diverged` at t = 3.25 s (Θ̂ past limits.max_estimate = 1e6). So
-# the run is 3 s long, up to just before that: mean ‖e‖ over its last second 1.05 m.
+# It does not track: the torques bang between ±ū on every joint, Θ̂ winds up (‖Θ̂‖ ≈ 1.0e6 from
+# t = 2 s) and over 30 s the run stops as `diverged` at t = 2.75 s (an entry of Θ̂ past
+# limits.max_estimate = 1e6). So the run is 2.5 s long, up to just before that: mean ‖e‖ over
+# its last second 1.11 m.
 name: iiwa14_law2_sat_fault
 description: KUKA iiwa 14 (7 joints), law (2) under the same saturation and faults
 robot:
@@ -44,7 +45,7 @@ actuator:
 initial:
   q: [0.3, 0.7, 0.0, -1.3, 0.0, 0.9, 0.0]
   v: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-  theta_hat: [0.04727, 0.001524, -0.008721, -8.992e-05, -6.401e-05, -0.01259, 4.596, -0.1099, 0.115, 0.007182, 1.877, 0.0112, 0.504, -0.09004, 0.5983, -0.006378, 0.00028, 0.002552, -5.88e-06, -2.128e-05, 0.008203, -0.05822, 0.006035, -0.003315, -3.456e-07, 0.09782, 0.000941, 0.000941, 0.0008]
+  theta_hat: [0.04727, 0.001524, 4.596, 1.761, 1.77, -8.992e-05, -6.401e-05, -0.01259, -0.0112, 0.01984, 0.02496, 0.009596, 1.877, 0.594, 0.5983, -0.006378, 0.00028, 0.05822, 0.006035, 0.008587, -5.88e-06, -2.128e-05, -0.004345, 0.09782, 0.01075, 0.01347, -3.456e-07, 0.0, 0.0008]
   delta_hat: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   xi: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 time_model:
@@ -55,6 +56,6 @@ simulator:
   accuracy: 1.0e-07
   max_step_size: 0.001
   use_error_control: true
-duration: 3.0
+duration: 2.5
 log_period: 0.01
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from satfault_drake.compare import CompareResult, compare_logs, format_report
+from satfault_drake.compare import CompareResult, LogMismatchError, compare_logs, format_report
 from satfault_drake.files import bundled_dir, read_log, write_atomic
 
 STRIDE = 10
@@ -142,7 +142,10 @@ def update_goldens(
         path = golden_path(name, golden_dir)
         passed = False
         if path.is_file():
-            passed, report = check_golden(name, result.log, load_golden(name, golden_dir))
+            try:
+                passed, report = check_golden(name, result.log, load_golden(name, golden_dir))
+            except LogMismatchError as e:  # another duration or log period: a new grid
+                passed, report = False, f"scenario {name}: {e}"
             change = "unchanged (within tolerance; kept)" if passed else "CHANGED\n" + report
         else:
             change = "new"

@@ -17,12 +17,18 @@ Y(q, q̇, q̇r, q̈r) Θ = M(q) q̈r + C(q, q̇) q̇r + G(q), with C the Christo
   (q̇ − q̇r, 0), combined per body as A(0, a₁) + ¼[A(v₊, a₊) − A(v₋, a₋)], then one backward
   pass. Bodies welded to a moving body are lumped into its ten parameters (the map from the
   URDF's inertials is linear, and exact); bodies welded to the world do not enter.
-* The base (identifiable) parameters: the full n×10N regressor stacked over random states, its
-  numerical rank r and r independent columns from a rank-revealing QR with column pivoting
-  (scipy.linalg.qr, pivoting=True; Gautier, "Numerical calculation of the base inertial
-  parameters of robots", J. Robotic Systems 8(4), 1991). Y is those columns; the others are
-  exact combinations of them, Y_d = Y_b K with K = R₁₁⁻¹R₁₂, so Θ = π_b + K π_d at the URDF's
-  values (``theta_true``).
+* The base (identifiable) parameters: the full n×10N regressor stacked over random states
+  (Gautier, "Numerical calculation of the base inertial parameters of robots", J. Robotic
+  Systems 8(4), 1991), and of its columns, in body order, each one that is independent of the
+  columns kept before it (:func:`independent_columns`: its part orthogonal to them above
+  RANK_TOL times the largest column's norm). Y is those r columns; the others are exact
+  combinations of them, Y_d = Y_b K (K by least squares, checked exact), so Θ = π_b + K π_d at
+  the URDF's values (``theta_true``). The choice is canonical, the first independent columns
+  in a fixed order, so that a scenario's Θ̂(0) means the same parameters on every machine: a
+  rank-revealing QR with column pivoting (Gautier's choice, used here before) breaks ties
+  between columns of equal norm (a distal link's mass appears with the same coefficients in
+  several columns) by rounding, and the BLAS kernels of two CPUs (AVX2 against AVX-512) chose
+  different base sets from the same states.
 
 Cost: build O(n²) work (the QR of a (S n)×10N stack, S = 20 n states), a few ms at n = 7;
 evaluation O(n) small numpy operations per pass (the rotations and body matrices batched over
@@ -39,16 +45,16 @@ import dataclasses as dc
 import time
 
 import numpy as np
-import scipy.linalg
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 
-# Random states of the base-parameter QR: STATES_PER_JOINT · n states (fixed seed: the same
-# base set on every machine).
+# Random states of the base-parameter selection: STATES_PER_JOINT · n states (fixed seed: the
+# same states on every machine).
 STATES_PER_JOINT = 20
 RANK_SEED = 20240214
-# Numerical rank: |R_kk| above this fraction of |R_00| (the stacked columns are of order 1 to
-# 1e2 at random unit states; the dependent ones fall to rounding, 1e-13 relative and below).
+# Numerical rank: a column's part orthogonal to the kept ones above this fraction of the
+# largest column's norm (the stacked columns are of order 1 to 1e2 at random unit states; the
+# dependent ones fall to rounding, or to the 1e-10 a URDF's rounded rpy angles leave).
 RANK_TOL = 1e-9
 # An inertial entry counts as a structural zero below this fraction of the body's largest one.
 ZERO_TOL = 1e-12
@@ -399,6 +405,25 @@ class NewtonEulerData:
     build_s: float
 
 
+def independent_columns(W: np.ndarray, tol: float) -> np.ndarray:
+    """The columns of ``W``, in order, each independent of those kept before it: kept when its
+    part orthogonal to them (Gram–Schmidt, applied twice) is above ``tol`` times the largest
+    column's norm, the rank criterion of a pivoted QR. Deterministic where that QR is not: the
+    order of the columns, not rounding, decides between equivalent choices."""
+    scale = float(np.linalg.norm(W, axis=0).max(initial=0.0))
+    basis = np.zeros((W.shape[0], 0))
+    kept: list[int] = []
+    for j in range(W.shape[1]):
+        r = W[:, j].astype(float)
+        for _ in range(2):
+            r = r - basis @ (basis.T @ r)
+        norm = float(np.linalg.norm(r))
+        if norm > tol * scale:
+            kept.append(j)
+            basis = np.column_stack([basis, r / norm])
+    return np.array(kept, dtype=np.int64)
+
+
 def build(
     model: NewtonEulerModel, gravity: np.ndarray, structural_zeros: bool = True
 ) -> NewtonEulerData:
@@ -421,11 +446,10 @@ def build(
         v, b, a = (rng.normal(size=n) for _ in range(3))
         rows.append(model.full(q, v, b, a, gravity)[:, candidates])
     W = np.vstack(rows)
-    _, R, piv = scipy.linalg.qr(W, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(R))
-    r = int(np.sum(diag > RANK_TOL * diag[0]))
-    base, dep = piv[:r], piv[r:]
-    K = scipy.linalg.solve_triangular(R[:r, :r], R[:r, r:]) if dep.size else np.zeros((r, 0))
+    base = independent_columns(W, RANK_TOL)
+    r = base.size
+    dep = np.setdiff1d(np.arange(W.shape[1]), base)
+    K = np.linalg.lstsq(W[:, base], W[:, dep], rcond=None)[0] if dep.size else np.zeros((r, 0))
     err = np.linalg.norm(W[:, base] @ K - W[:, dep], axis=0) if dep.size else np.zeros(0)
     col_norm = np.linalg.norm(W, axis=0)
     if np.any(err > 1e-8 * (col_norm[dep] + col_norm.max())):

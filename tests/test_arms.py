@@ -149,6 +149,43 @@ def test_the_base_set_is_the_numerical_rank_without_zero_or_duplicated_columns(a
         assert cos.max() < 1 - 1e-6, name  # no duplicated (parallel) column
 
 
+def test_the_base_set_is_the_first_independent_columns_whatever_the_rounding(arms):
+    """The base columns are each the first, in body order, independent of the ones before it,
+    and rounding noise far above a CPU's (1e-12 relative) does not change them: a scenario's
+    Θ̂(0) names the same parameters on every machine (a pivoted QR's choice did not)."""
+    rng = np.random.default_rng(5)
+    for name, robot, reg in _every_arm(arms):
+        model = reg.model
+        # other states than the build's, the build's candidate columns (no structural zero, no
+        # massless body)
+        full = np.vstack([model.full(*s, reg.gravity) for s in _states(robot.n, 12 * robot.n, 3)])
+        pi = model.pi.reshape(robot.n, 10)
+        largest = np.abs(pi).max(axis=1, keepdims=True)
+        candidate = (np.abs(pi) > ne.ZERO_TOL * largest) & (pi[:, :1] != 0.0)
+        cols = np.flatnonzero(candidate.ravel())
+        W = full[:, cols]
+        base = ne.independent_columns(W, ne.RANK_TOL)
+        assert np.array_equal(cols[base], reg.data.columns), name
+        for _ in range(3):
+            noisy = W * (1 + 1e-12 * rng.standard_normal(W.shape))
+            assert np.array_equal(ne.independent_columns(noisy, ne.RANK_TOL), base), name
+        # each dropped column is in the span of the kept columns before it
+        for j in np.setdiff1d(np.arange(W.shape[1]), base):
+            before = base[base < j]
+            if before.size:
+                fit = np.linalg.lstsq(W[:, before], W[:, j], rcond=None)[0]
+                res = np.linalg.norm(W[:, before] @ fit - W[:, j])
+            else:
+                res = np.linalg.norm(W[:, j])
+            assert res <= 1e-9 * np.linalg.norm(W, axis=0).max(), (name, j)
+
+
+def test_independent_columns_keeps_the_first_of_equal_columns():
+    a, b = np.array([1.0, 2.0, 3.0, 4.0]), np.array([0.0, 1.0, 0.0, -1.0])
+    W = np.column_stack([a, b, a, 2 * a - b, np.zeros(4), a + 1e-3 * np.ones(4)])
+    assert ne.independent_columns(W, 1e-9).tolist() == [0, 1, 5]
+
+
 def test_the_small_arms_base_sets_match_the_symbolic_regressors():
     # Same span: Y_symbolic = Y_NE P, P square and invertible, at rounding level.
     for name, cfg in SMALL.items():

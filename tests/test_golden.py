@@ -24,7 +24,7 @@ GOLDEN = ROOT / "tests" / "golden"
 SHORT_S = {
     "ur5e_proposed_sat_fault": 3.0,
     "iiwa14_proposed_sat_fault": 3.0,
-    "iiwa14_law2_sat_fault": 3.0,
+    "iiwa14_law2_sat_fault": 2.5,
     # The Touch with its device effects: the friction's tanh and the noisy command take about
     # 16 integrator steps per 1 ms sample.
     "touch_law2_hardware": 3.0,

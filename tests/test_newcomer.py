@@ -105,6 +105,11 @@ def test_golden_update_leaves_an_unchanged_golden_untouched(tmp_path, capsys):
     (diagrams / f"{name}.yaml").write_text(text.replace("K_s: [5.0, 5.0]", "K_s: [6.0, 6.0]"))
     assert golden.update_goldens([name], diagrams, goldens)[name].startswith("CHANGED")
     assert path.read_bytes() != before
+    # A new duration (another time grid) is a change too, not an error.
+    (diagrams / f"{name}.yaml").write_text(text.replace("duration: 0.5", "duration: 0.3"))
+    change = golden.update_goldens([name], diagrams, goldens)[name]
+    assert change.startswith("CHANGED") and "different time grids" in change
+    assert len(golden.load_golden(name, goldens)["t"]) == 4  # 0, 0.1, 0.2, 0.3 s
 
 
 def _fake_programs(folder, names):
