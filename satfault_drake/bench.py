@@ -16,7 +16,9 @@ callbacks form a cycle Python's collector cannot see). With the ``python`` backe
 is one, so each diagram built stays in memory for the life of the process (1.9 MB for the
 two-link arm). The ``symbolic`` backend (the default) has no Python system, and its diagrams
 are freed but for a small remainder inside Drake (0.12 MB per diagram, about what a diagram of
-a bare MultibodyPlant and SceneGraph leaves). :func:`memory_growth` measures it; the test holds
+a bare MultibodyPlant and SceneGraph leaves). The ``compiled`` backend's one Python system (the
+compiled function's caller) keeps its diagram too: 0.86 MB for the two-link arm, the
+diagram without the blocks' Python objects. :func:`memory_growth` measures it; the test holds
 each backend to ``DIAGRAM_MEMORY_BOUND_MB``.
 """
 
@@ -38,9 +40,9 @@ import numpy as np
 from satfault_drake.files import write_atomic
 
 # Measured per built-and-run two-link diagram (pydrake 1.51.1, Python 3.11): python backend
-# 1.8-1.9 MB, symbolic 0.12 MB. The bounds leave room for allocator noise, not for a second
-# leak of the same size.
-DIAGRAM_MEMORY_BOUND_MB = {"python": 2.5, "symbolic": 0.25}
+# 1.8-1.9 MB, symbolic 0.12 MB, compiled 0.86 MB (fused 0.15). The bounds leave room for
+# allocator noise, not for a second leak of the same size.
+DIAGRAM_MEMORY_BOUND_MB = {"python": 2.5, "symbolic": 0.25, "compiled": 1.2}
 
 
 def rss_mb() -> float:

@@ -10,6 +10,7 @@ can run on both).
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -97,8 +98,25 @@ def test_a_division_by_zero_gives_ieee_inf_where_drakes_interpreter_throws():
 
 
 def test_a_compiler_error_is_reported_in_one_line():
-    with pytest.raises(RuntimeError, match=r"^backend compiled: \S+ failed: .*error"):
+    with pytest.raises(compiled.CompileError, match=r"^backend compiled: \S+ failed: .*error"):
         compiled.compile_kernel("this is not C")
+
+
+def test_a_failing_compiler_stops_the_run_in_one_line_before_anything_is_written(tmp_path):
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\necho 'cc: fatal error: out of licences' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "satfault_drake", "run", "fig3_proposed_sat_fault",
+         "--set", "backend=compiled", "--set", "duration=0.1", "--out", str(out)],
+        capture_output=True, text=True, timeout=120, env={**os.environ, "CC": str(fake)},
+    )  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.strip().splitlines() == [
+        "satfault: error: backend compiled: cc failed: cc: fatal error: out of licences"
+    ]
+    assert not out.exists()
 
 
 def test_a_kernel_is_compiled_once_per_process():
@@ -120,8 +138,36 @@ def test_the_compiled_loop_is_the_fused_controllers_with_one_compiled_system():
     kinds = [type(s).__name__ for s in controller.GetSystems()]
     assert kinds.count("CompiledSystem") == 1
     assert "SymbolicVectorSystem" not in kinds  # the readouts are apart, run after the run
+    assert isinstance(built.readout, compiled.CompiledReadout)
     # one Python call per evaluation: the compiled function's
     assert count_callbacks(scenario, 0.05)["callbacks_per_evaluation"] == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("name", ["fig3_proposed_sat_fault", "fig1_law6_saturation"])
+def test_the_compiled_readouts_give_the_symbolic_readouts_values(name):
+    """The log's signals and the run guard's J, computed after the run from the logged
+    inputs: compiled (one call for all samples) against the fused backend's Diagram."""
+    built = {
+        backend: build_diagram(load_scenario(scenario_path(name), overrides={"backend": backend}))
+        for backend in ("fused", "compiled")
+    }
+    rng = np.random.default_rng(3)
+    fused, comp = built["fused"], built["compiled"]
+    assert comp.readout.signals == fused.readout.signals
+    assert comp.readout.inputs == fused.readout.inputs
+    width = sum(size for _, size in fused.readout.inputs)
+    t = np.linspace(0.0, 5.0, 40)
+    inputs = rng.normal(scale=0.5, size=(t.size, width))
+    for readout in ("readout", "jacobian"):
+        a = getattr(fused, readout).over(t, inputs)
+        b = getattr(comp, readout).over(t, inputs)
+        assert a.keys() == b.keys()
+        for signal in a:
+            np.testing.assert_allclose(b[signal], a[signal], rtol=1e-12, atol=1e-12,
+                                       err_msg=signal)  # fmt: skip
+        at = getattr(comp, readout).at(t[7], inputs[7])
+        for signal in a:
+            np.testing.assert_array_equal(at[signal], b[signal][7])
 
 
 def test_the_compiled_loop_runs_on_a_discrete_plant_as_the_symbolic_blocks_do():

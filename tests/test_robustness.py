@@ -284,7 +284,7 @@ def test_inverse_kinematics_reports_an_unreachable_point():
 # ---- memory ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("backend", ["symbolic", "python"])
+@pytest.mark.parametrize("backend", ["symbolic", "python", "compiled"])
 def test_two_hundred_diagrams_in_one_process_stay_within_the_stated_memory_bound(backend):
     # In a fresh process, so that nothing else the suite allocates is counted.
     code = (

@@ -38,6 +38,8 @@ import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import BasicVector, Context, LeafSystem
 
+from satfault_drake.files import BadInput
+
 K = sym.ExpressionKind
 F = sym.FormulaKind
 COMPILE_TIMEOUT_S = 120.0  # a kernel of the 7-joint arm's loop compiles in a few seconds
@@ -61,11 +63,11 @@ _UNARY = {
     K.Floor: "floor",
 }
 _RELATION = {F.Eq: "==", F.Neq: "!=", F.Gt: ">", F.Geq: ">=", F.Lt: "<", F.Leq: "<="}
-_KERNELS: dict[str, Callable] = {}  # source hash -> the loaded function, for this process
+_KERNELS: dict[str, ctypes.CDLL] = {}  # source hash -> the loaded library, for this process
 
 
-class CompilerMissingError(RuntimeError):
-    """No C compiler on this machine (``backend: compiled`` needs one)."""
+class CompileError(BadInput):
+    """The C compiler is missing, failed or timed out: one line (exit status 2 in the CLI)."""
 
 
 def compiler() -> str | None:
@@ -170,7 +172,8 @@ def c_source(
 ) -> str:
     """The C function ``void loop(const double *u, double t, double *y)``: ``y`` the
     ``outputs`` from the ``inputs`` ``u`` and the time ``t``, the shared values of ``levels``
-    (each level reads only the levels before it) computed first, each once."""
+    (each level reads only the levels before it) computed first, each once; and ``batch``,
+    ``loop`` at each of ``k`` samples (rows of ``m`` inputs, of ``p`` outputs)."""
     names = {v.get_id(): f"u[{k}]" for k, v in enumerate(inputs)}
     names[time.get_id()] = "t"
     writer = _Writer(names)
@@ -187,6 +190,9 @@ def c_source(
             "  (void)t;",
             *body,
             "}",
+            "void batch(const double *u, const double *t, long k, long m, long p, double *y) {",
+            "  for (long i = 0; i < k; ++i) loop(u + i * m, t[i], y + i * p);",
+            "}",
             "",
         ]
     )
@@ -197,15 +203,25 @@ def _compound(e: sym.Expression) -> bool:
 
 
 def compile_kernel(source: str) -> Callable:
-    """The ``loop`` function of the C ``source``, compiled and loaded (kept for the process
-    by the source's hash). Raises CompilerMissingError when there is no C compiler, RuntimeError
-    with the compiler's first error line when it fails."""
+    """The ``loop`` function of the C ``source`` (:func:`c_source`), compiled and loaded."""
+    return compile_library(source).loop
+
+
+def compile_batch(source: str) -> Callable:
+    """The ``batch`` function of the C ``source`` (:func:`c_source`), compiled and loaded."""
+    return compile_library(source).batch
+
+
+def compile_library(source: str) -> ctypes.CDLL:
+    """The C ``source`` compiled and loaded, its ``loop`` and ``batch`` typed (kept for the
+    process by the source's hash). Raises CompileError when there is no C compiler, or with
+    the compiler's first error line when it fails or takes over COMPILE_TIMEOUT_S."""
     key = hashlib.sha256(source.encode()).hexdigest()
     if key in _KERNELS:
         return _KERNELS[key]
     cc = compiler()
     if cc is None:
-        raise CompilerMissingError(
+        raise CompileError(
             "backend compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC); "
             "none was found: use backend fused"
         )
@@ -213,20 +229,28 @@ def compile_kernel(source: str) -> Callable:
         c_file, library = os.path.join(folder, "loop.c"), os.path.join(folder, "loop.so")
         with open(c_file, "w") as f:
             f.write(source)
-        done = subprocess.run(
-            [cc, *CFLAGS, "-o", library, c_file, "-lm"],
-            capture_output=True,
-            text=True,
-            timeout=COMPILE_TIMEOUT_S,
-        )
+        try:
+            done = subprocess.run(
+                [cc, *CFLAGS, "-o", library, c_file, "-lm"],
+                capture_output=True,
+                text=True,
+                timeout=COMPILE_TIMEOUT_S,
+            )
+        except subprocess.TimeoutExpired:
+            raise CompileError(
+                f"backend compiled: {os.path.basename(cc)} took over {COMPILE_TIMEOUT_S:g} s"
+            ) from None
         if done.returncode != 0:
             first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
-            raise RuntimeError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
-        function = ctypes.CDLL(library).loop  # loaded: the file may go
-    function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
-    function.restype = None
-    _KERNELS[key] = function
-    return function
+            raise CompileError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
+        loaded = ctypes.CDLL(library)  # loaded: the file may go
+    loaded.loop.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    loaded.loop.restype = None
+    loaded.batch.argtypes = [ctypes.c_void_p, ctypes.c_void_p, *[ctypes.c_long] * 3]
+    loaded.batch.argtypes += [ctypes.c_void_p]
+    loaded.batch.restype = None
+    _KERNELS[key] = loaded
+    return loaded
 
 
 class CompiledSystem(LeafSystem):
@@ -252,3 +276,44 @@ class CompiledSystem(LeafSystem):
         self._u[:] = self._u_port.Eval(context)
         self._kernel(self._u_ptr, context.get_time(), self._y_ptr)
         output.SetFromVector(self._y)
+
+
+class CompiledReadout:
+    """A fused controller's readout (:class:`~satfault_drake.systems.fused.Readout`'s
+    interface) as a compiled function: the signals at every logged sample in one call."""
+
+    def __init__(
+        self, batch: Callable, signals: list[tuple[str, int]], inputs: list[tuple[str, int]]
+    ) -> None:
+        self._batch = batch
+        self.signals = signals  # (port name, size), in output order
+        self.inputs = inputs  # the layout of fused_inputs: (name, size), in order
+        self._width = sum(size for _, size in signals)
+
+    def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        """The signals at time ``t`` from the ``fused_inputs`` vector ``inputs``."""
+        rows = self.over(np.array([t]), np.asarray(inputs, dtype=float)[None, :])
+        return {name: value[0] for name, value in rows.items()}
+
+    def over(self, t: np.ndarray, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        """The signals at each sample: ``t`` (k,) and ``inputs`` (k, m); each (k, size)."""
+        t = np.ascontiguousarray(t, dtype=float)
+        u = np.ascontiguousarray(inputs, dtype=float)
+        k = t.size
+        m = u.shape[1] if u.ndim == 2 else 0
+        rows = np.empty((k, self._width))
+        self._batch(u.ctypes.data, t.ctypes.data, k, m, self._width, rows.ctypes.data)
+        out, j = {}, 0
+        for name, size in self.signals:
+            out[name] = rows[:, j : j + size]
+            j += size
+        return out
+
+    def input_of(self, name: str, inputs: np.ndarray) -> np.ndarray:
+        """The entries of one input (``state``...) in ``fused_inputs`` samples (k, m)."""
+        j = 0
+        for key, size in self.inputs:
+            if key == name:
+                return inputs[:, j : j + size]
+            j += size
+        raise KeyError(name)

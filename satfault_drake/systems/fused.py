@@ -358,7 +358,19 @@ class _Fusion:
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
-        integrated, so its systems are stateless)."""
+        integrated, so its systems are stateless), or compiled with the loop."""
+        layout = [(name, self.inputs[name].size) for name in sorted(self.inputs)]
+        layout += [("memory", sum(m.x0.size for m in self.memory))]
+        layout += [("flags", len(self.flags))]
+        signals = [(name, e.size) for name, e in outputs]
+        if self.compiled:  # the same planned values, one compiled call for every sample
+            from satfault_drake.systems import compiled
+
+            values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
+            levels, finals = self._plan(values, first)
+            code = compiled.c_source(first, self.t, levels, finals)
+            batch = compiled.compile_batch(code)
+            return compiled.CompiledReadout(batch, signals, layout)  # type: ignore[return-value]
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
         entry.set_name(f"{NAME}_readout_inputs")
@@ -369,10 +381,7 @@ class _Fusion:
         builder.ExportOutput(port, "signals")
         diagram = builder.Build()
         diagram.set_name(f"{NAME}_readout")
-        layout = [(name, self.inputs[name].size) for name in sorted(self.inputs)]
-        layout += [("memory", sum(m.x0.size for m in self.memory))]
-        layout += [("flags", len(self.flags))]
-        return Readout(diagram, [(name, e.size) for name, e in outputs], layout)
+        return Readout(diagram, signals, layout)
 
     def _plan(
         self, finals: list[sym.Expression], available: list[sym.Variable]
@@ -471,7 +480,7 @@ class _Fusion:
             for e in [*finals, *(e for level in levels for _, e in level)]
             for v in e.GetVariables()
         )
-        kernel = compiled.compile_kernel(code)
+        kernel = compiled.compile_kernel(code)  # (its batch is not used)
         system = compiled.CompiledSystem(f"{NAME}_{name}", kernel, len(carried), len(finals), timed)
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
