@@ -8,7 +8,10 @@ the blocks' declarations and plans the shared values), written out as one C func
 same arithmetic as straight-line code. pydrake 1.51 binds no ``symbolic::CodeGen`` and its wheel
 has no C++ headers, so the generator here is the project's own and the function is called
 from one Python ``LeafSystem`` (:class:`CompiledSystem`) through ``ctypes``: one crossing
-into Python per evaluation of the loop, where the fused backend has none.
+into Python per evaluation of the loop, where the fused backend has none. The readouts (the
+log's signals, computed after the run from the logged inputs, and J for the run guard) are
+compiled the same way, each a ``batch`` function over all samples in one call
+(:class:`CompiledReadout`).
 
 What changes against the interpreted expressions:
 
@@ -19,9 +22,11 @@ What changes against the interpreted expressions:
   negative number, and a NaN; the compiled function gives IEEE's inf or NaN there, and the
   run guard stops a run whose state is not finite;
 - it needs a C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH) when the
-  diagram is built. The source and the library are written to a private temporary folder
-  that is removed once the library is loaded (nothing is written anywhere else), and a
-  compiled kernel is kept in memory for the process, by its source's hash.
+  diagram is built; a missing or failing one is a :class:`CompileError`, one line. The source
+  and the library are written to a private temporary folder that is removed once the library
+  is loaded (nothing is written anywhere else), and a compiled library is kept in memory for
+  the process, by its source's hash (the gains are constants in the source: other gains,
+  another compile).
 """
 
 from __future__ import annotations

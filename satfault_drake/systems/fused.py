@@ -50,6 +50,7 @@ from pydrake.systems.primitives import (
 )
 
 from satfault_drake.ops import StagedOps, as_expression, expressions
+from satfault_drake.systems import compiled
 from satfault_drake.systems.block import Block, State, Switch
 
 NAME = "fused_controller"
@@ -90,7 +91,7 @@ def fused_system(
     loop and the run guard read (the actuation, the estimators' states) and ``fused_inputs``,
     for the log; the readout gives the other signals from that (those named in ``signals``,
     default all). With ``compiled`` the loop's system (``hot``) is one compiled function
-    (:mod:`satfault_drake.systems.compiled`); the readouts stay symbolic.
+    (:mod:`satfault_drake.systems.compiled`), and so is each readout.
     """
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
         fusion = _Fusion(blocks, sources, period, continuous or period is None)
@@ -146,14 +147,18 @@ class Readout:
         return out
 
 
+# A readout: the Diagram of symbolic systems, or the compiled function (backend compiled).
+AnyReadout = Readout | compiled.CompiledReadout
+
+
 @dc.dataclass
 class FusedController:
     """The fused controller: the system the diagram runs, the readout of its signals, and
     one of J alone (the run guard's, once per log period)."""
 
     system: Diagram
-    readout: Readout
-    jacobian: Readout | None
+    readout: AnyReadout
+    jacobian: AnyReadout | None
 
 
 class FusedOps(StagedOps):
@@ -356,7 +361,7 @@ class _Fusion:
             diagram, self._readout(wanted, first), self._readout(J, first) if J else None
         )
 
-    def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
+    def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> AnyReadout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
         integrated, so its systems are stateless), or compiled with the loop."""
         layout = [(name, self.inputs[name].size) for name in sorted(self.inputs)]
@@ -364,13 +369,11 @@ class _Fusion:
         layout += [("flags", len(self.flags))]
         signals = [(name, e.size) for name, e in outputs]
         if self.compiled:  # the same planned values, one compiled call for every sample
-            from satfault_drake.systems import compiled
-
             values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
             levels, finals = self._plan(values, first)
             code = compiled.c_source(first, self.t, levels, finals)
             batch = compiled.compile_batch(code)
-            return compiled.CompiledReadout(batch, signals, layout)  # type: ignore[return-value]
+            return compiled.CompiledReadout(batch, signals, layout)
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
         entry.set_name(f"{NAME}_readout_inputs")
@@ -472,8 +475,6 @@ class _Fusion:
         carried: list[sym.Variable],
     ) -> OutputPort:
         """The planned values as one compiled function in one system (systems/compiled.py)."""
-        from satfault_drake.systems import compiled
-
         code = compiled.c_source(carried, self.t, levels, finals)
         timed = any(
             v.get_id() == self.t.get_id()
