@@ -11,6 +11,7 @@ can run on both).
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -117,6 +118,22 @@ def test_a_failing_compiler_stops_the_run_in_one_line_before_anything_is_written
         "satfault: error: backend compiled: cc failed: cc: fatal error: out of licences"
     ]
     assert not out.exists()
+
+
+def test_the_loop_and_its_readouts_are_one_compile(monkeypatch):
+    sources = []
+    original = compiled.compile_library
+
+    def counted(source):  # noqa: ANN001, ANN202
+        sources.append(source)
+        return original(source)
+
+    monkeypatch.setattr(compiled, "compile_library", counted)
+    over = {"backend": "compiled", "controller.gains.K": 101.0}  # a source not yet compiled
+    build_diagram(load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides=over))
+    assert len(sources) == 1  # the loop, the log's readout and J's, in one library
+    assert sources[0].count("void hot(") == 1
+    assert len(re.findall(r"void readout\d+\(", sources[0])) == 2
 
 
 def test_a_kernel_is_compiled_once_per_process():

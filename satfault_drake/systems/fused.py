@@ -32,6 +32,7 @@ the blocks' ports, so the diagram wires the fused controller as it wires the blo
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses as dc
 from collections.abc import Callable
 
@@ -195,6 +196,8 @@ class _Fusion:
         self.continuous = continuous
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
         self.compiled = False  # the loop as one compiled function (systems/compiled.py)
+        self.sources_c: list[str] = []  # compiled: each function's C, one library for all
+        self.attach: list[Callable[[ctypes.CDLL], None]] = []  # gives each its function
         self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -357,9 +360,13 @@ class _Fusion:
         diagram.set_name(NAME)
         wanted = [(k, e) for k, e in outputs if self.wanted is None or k in self.wanted]
         J = [(k, e) for k, e in outputs if k == "J"]
-        return FusedController(
-            diagram, self._readout(wanted, first), self._readout(J, first) if J else None
-        )
+        readout = self._readout(wanted, first)
+        jacobian = self._readout(J, first) if J else None
+        if self.sources_c:  # the loop and the readouts: one compile
+            library = compiled.compile_library("\n".join(self.sources_c))
+            for attach in self.attach:
+                attach(library)
+        return FusedController(diagram, readout, jacobian)
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> AnyReadout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
@@ -371,9 +378,11 @@ class _Fusion:
         if self.compiled:  # the same planned values, one compiled call for every sample
             values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
             levels, finals = self._plan(values, first)
-            code = compiled.c_source(first, self.t, levels, finals)
-            batch = compiled.compile_batch(code)
-            return compiled.CompiledReadout(batch, signals, layout)
+            name = f"readout{len(self.sources_c)}"
+            self.sources_c.append(compiled.c_source(first, self.t, levels, finals, name))
+            readout = compiled.CompiledReadout(None, signals, layout)
+            self.attach.append(lambda lib: readout.set_batch(compiled.batch(lib, name)))
+            return readout
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
         entry.set_name(f"{NAME}_readout_inputs")
@@ -475,14 +484,14 @@ class _Fusion:
         carried: list[sym.Variable],
     ) -> OutputPort:
         """The planned values as one compiled function in one system (systems/compiled.py)."""
-        code = compiled.c_source(carried, self.t, levels, finals)
+        self.sources_c.append(compiled.c_source(carried, self.t, levels, finals, name))
         timed = any(
             v.get_id() == self.t.get_id()
             for e in [*finals, *(e for level in levels for _, e in level)]
             for v in e.GetVariables()
         )
-        kernel = compiled.compile_kernel(code)  # (its batch is not used)
-        system = compiled.CompiledSystem(f"{NAME}_{name}", kernel, len(carried), len(finals), timed)
+        system = compiled.CompiledSystem(f"{NAME}_{name}", None, len(carried), len(finals), timed)
+        self.attach.append(lambda lib: system.set_kernel(compiled.kernel(lib, name)))
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
         return system.get_output_port()
