@@ -30,9 +30,9 @@ Y(q, q̇, q̇r, q̈r) Θ = M(q) q̈r + C(q, q̇) q̇r + G(q), with C the Christo
   several columns) by rounding, and the BLAS kernels of two CPUs (AVX2 against AVX-512) chose
   different base sets from the same states.
 
-Cost: build O(n²) work (the QR of a (S n)×10N stack, S = 20 n states), a few ms at n = 7;
-evaluation O(n) small numpy operations per pass (the rotations and body matrices batched over
-all joints), about 0.1 ms at n = 7 in CPython.
+Cost: build O(n²) work (the regressor at S = 20 n states, one Gram–Schmidt pass over the
+(S n)×10N stack), 0.08 s at n = 7; evaluation O(n) small numpy operations per pass (the
+rotations and body matrices batched over all joints), about 0.1 ms at n = 7 in CPython.
 
 The result is numeric only: called with pydrake symbolic arrays (the ``symbolic`` backend's
 regressor block) it refuses in one line, since Drake's expression trees share no
