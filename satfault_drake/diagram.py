@@ -74,7 +74,7 @@ from satfault_drake.systems import (
 from satfault_drake.systems.block import Block, State, sample_period
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
-from satfault_drake.systems.fused import AnyReadout, fused_system
+from satfault_drake.systems.fused import Readout, fused_system
 
 
 @dc.dataclass(frozen=True)
@@ -133,8 +133,8 @@ class BuiltDiagram:
     build_s: float
     # backend fused: the signals the fused controller computes, from its logged inputs, and J
     # alone (the run guard's)
-    readout: AnyReadout | None = None
-    jacobian: AnyReadout | None = None
+    readout: Readout | None = None
+    jacobian: Readout | None = None
 
 
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:

@@ -25,6 +25,7 @@ from satfault_drake.diagram import build_diagram
 from satfault_drake.scenario import ScenarioError, load_scenario
 from satfault_drake.simulate import run_simulation
 from satfault_drake.systems import compiled
+from satfault_drake.systems.fused import CompiledReadout
 
 x, y, z = (sym.Variable(name) for name in "xyz")
 t = sym.Variable("t")
@@ -155,7 +156,7 @@ def test_the_compiled_loop_is_the_fused_controllers_with_one_compiled_system():
     kinds = [type(s).__name__ for s in controller.GetSystems()]
     assert kinds.count("CompiledSystem") == 1
     assert "SymbolicVectorSystem" not in kinds  # the readouts are apart, run after the run
-    assert isinstance(built.readout, compiled.CompiledReadout)
+    assert isinstance(built.readout, CompiledReadout)
     # one Python call per evaluation: the compiled function's
     assert count_callbacks(scenario, 0.05)["callbacks_per_evaluation"] == pytest.approx(1.0)
 

@@ -11,7 +11,7 @@ from one Python ``LeafSystem`` (:class:`CompiledSystem`) through ``ctypes``: one
 into Python per evaluation of the loop, where the fused backend has none. The readouts (the
 log's signals, computed after the run from the logged inputs, and J for the run guard) are
 compiled the same way, each a ``batch`` function over all samples in one call
-(:class:`CompiledReadout`).
+(:class:`~satfault_drake.systems.fused.CompiledReadout`).
 
 What changes against the interpreted expressions:
 
@@ -302,51 +302,3 @@ class CompiledSystem(LeafSystem):
         assert self._kernel is not None
         self._kernel(self._u_ptr, context.get_time(), self._y_ptr)
         output.SetFromVector(self._y)
-
-
-class CompiledReadout:
-    """A fused controller's readout (:class:`~satfault_drake.systems.fused.Readout`'s
-    interface) as a compiled function: the signals at every logged sample in one call."""
-
-    def __init__(
-        self,
-        batch: Callable | None,
-        signals: list[tuple[str, int]],
-        inputs: list[tuple[str, int]],
-    ) -> None:
-        self._batch = batch  # (None until set_batch: compiled with the loop, once)
-        self.signals = signals  # (port name, size), in output order
-        self.inputs = inputs  # the layout of fused_inputs: (name, size), in order
-        self._width = sum(size for _, size in signals)
-
-    def set_batch(self, batch: Callable) -> None:
-        self._batch = batch
-
-    def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
-        """The signals at time ``t`` from the ``fused_inputs`` vector ``inputs``."""
-        rows = self.over(np.array([t]), np.asarray(inputs, dtype=float)[None, :])
-        return {name: value[0] for name, value in rows.items()}
-
-    def over(self, t: np.ndarray, inputs: np.ndarray) -> dict[str, np.ndarray]:
-        """The signals at each sample: ``t`` (k,) and ``inputs`` (k, m); each (k, size)."""
-        t = np.ascontiguousarray(t, dtype=float)
-        u = np.ascontiguousarray(inputs, dtype=float)
-        k = t.size
-        m = u.shape[1] if u.ndim == 2 else 0
-        rows = np.empty((k, self._width))
-        assert self._batch is not None
-        self._batch(u.ctypes.data, t.ctypes.data, k, m, self._width, rows.ctypes.data)
-        out, j = {}, 0
-        for name, size in self.signals:
-            out[name] = rows[:, j : j + size]
-            j += size
-        return out
-
-    def input_of(self, name: str, inputs: np.ndarray) -> np.ndarray:
-        """The entries of one input (``state``...) in ``fused_inputs`` samples (k, m)."""
-        j = 0
-        for key, size in self.inputs:
-            if key == name:
-                return inputs[:, j : j + size]
-            j += size
-        raise KeyError(name)

@@ -109,7 +109,7 @@ class Readout:
     def __init__(
         self, diagram: Diagram, signals: list[tuple[str, int]], inputs: list[tuple[str, int]]
     ) -> None:
-        self.diagram = diagram
+        self.diagram: Diagram | None = diagram  # (None: compiled, CompiledReadout)
         self.signals = signals  # (port name, size), in output order
         self.inputs = inputs  # the layout of fused_inputs: (name, size), in order
         self._context = diagram.CreateDefaultContext()
@@ -148,8 +148,37 @@ class Readout:
         return out
 
 
-# A readout: the Diagram of symbolic systems, or the compiled function (backend compiled).
-AnyReadout = Readout | compiled.CompiledReadout
+class CompiledReadout(Readout):
+    """The readout as a compiled function (``backend: compiled``,
+    :func:`satfault_drake.systems.compiled.batch`): the signals at every sample in one call."""
+
+    def __init__(
+        self,
+        batch: Callable | None,
+        signals: list[tuple[str, int]],
+        inputs: list[tuple[str, int]],
+    ) -> None:
+        self._batch = batch  # (None until set_batch: compiled with the loop, once)
+        self.diagram = None
+        self.signals = signals
+        self.inputs = inputs
+        self._width = sum(size for _, size in signals)
+
+    def set_batch(self, batch: Callable) -> None:
+        self._batch = batch
+
+    def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        rows = self.over(np.array([t]), np.asarray(inputs, dtype=float)[None, :])
+        return {name: value[0] for name, value in rows.items()}
+
+    def over(self, t: np.ndarray, inputs: np.ndarray) -> dict[str, np.ndarray]:
+        t = np.ascontiguousarray(t, dtype=float)
+        u = np.ascontiguousarray(inputs, dtype=float)
+        rows = np.empty((t.size, self._width))
+        assert self._batch is not None
+        m = u.shape[1] if u.ndim == 2 else 0
+        self._batch(u.ctypes.data, t.ctypes.data, t.size, m, self._width, rows.ctypes.data)
+        return self._split(rows, axis=1)
 
 
 @dc.dataclass
@@ -158,8 +187,8 @@ class FusedController:
     one of J alone (the run guard's, once per log period)."""
 
     system: Diagram
-    readout: AnyReadout
-    jacobian: AnyReadout | None
+    readout: Readout
+    jacobian: Readout | None
 
 
 class FusedOps(StagedOps):
@@ -368,7 +397,7 @@ class _Fusion:
                 attach(library)
         return FusedController(diagram, readout, jacobian)
 
-    def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> AnyReadout:
+    def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
         integrated, so its systems are stateless), or compiled with the loop."""
         layout = [(name, self.inputs[name].size) for name in sorted(self.inputs)]
@@ -380,7 +409,7 @@ class _Fusion:
             levels, finals = self._plan(values, first)
             name = f"readout{len(self.sources_c)}"
             self.sources_c.append(compiled.c_source(first, self.t, levels, finals, name))
-            readout = compiled.CompiledReadout(None, signals, layout)
+            readout = CompiledReadout(None, signals, layout)
             self.attach.append(lambda lib: readout.set_batch(compiled.batch(lib, name)))
             return readout
         builder = DiagramBuilder()
