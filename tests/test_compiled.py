@@ -137,9 +137,9 @@ def test_the_loop_and_its_readouts_are_one_compile(monkeypatch):
     assert len(re.findall(r"void readout\d+\(", sources[0])) == 2
 
 
-def test_a_kernel_is_compiled_once_per_process():
+def test_a_library_is_compiled_once_per_process():
     source = compiled.c_source([x, y, z], t, [], [x + y + z + 0.125])
-    assert compiled.compile_kernel(source) is compiled.compile_kernel(source)
+    assert compiled.compile_library(source) is compiled.compile_library(source)
 
 
 @pytest.mark.parametrize("case", BACKEND_CASES)

@@ -68,7 +68,7 @@ _UNARY = {
     K.Floor: "floor",
 }
 _RELATION = {F.Eq: "==", F.Neq: "!=", F.Gt: ">", F.Geq: ">=", F.Lt: "<", F.Leq: "<="}
-_KERNELS: dict[str, ctypes.CDLL] = {}  # source hash -> the loaded library, for this process
+_LIBRARIES: dict[str, ctypes.CDLL] = {}  # source hash -> the loaded library, for this process
 
 
 class CompileError(BadInput):
@@ -215,12 +215,6 @@ def compile_kernel(source: str, name: str = "loop") -> Callable:
     return kernel(compile_library(source), name)
 
 
-def compile_batch(source: str, name: str = "loop") -> Callable:
-    """The function ``name``_batch of the C ``source`` (:func:`c_source`), compiled and
-    loaded."""
-    return batch(compile_library(source), name)
-
-
 def kernel(library: ctypes.CDLL, name: str) -> Callable:
     """The function ``name`` of a library of :func:`c_source` functions, typed."""
     function = getattr(library, name)
@@ -242,8 +236,8 @@ def compile_library(source: str) -> ctypes.CDLL:
     the process by the source's hash. Raises CompileError when there is no C compiler, or with
     the compiler's first error line when it fails or takes over COMPILE_TIMEOUT_S."""
     key = hashlib.sha256(source.encode()).hexdigest()
-    if key in _KERNELS:
-        return _KERNELS[key]
+    if key in _LIBRARIES:
+        return _LIBRARIES[key]
     cc = compiler()
     if cc is None:
         raise CompileError(
@@ -269,7 +263,7 @@ def compile_library(source: str) -> ctypes.CDLL:
             first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
             raise CompileError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
         loaded = ctypes.CDLL(library)  # loaded: the file may go
-    _KERNELS[key] = loaded
+    _LIBRARIES[key] = loaded
     return loaded
 
 
