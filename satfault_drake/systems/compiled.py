@@ -20,7 +20,8 @@ What changes against the interpreted expressions:
   values agree to rounding (a few units in the last place), not bit for bit;
 - Drake's interpreter throws on a division by zero, the square root or logarithm of a
   negative number, and a NaN; the compiled function gives IEEE's inf or NaN there, and the
-  run guard stops a run whose state is not finite;
+  run stops with a status all the same (the plant refuses a NaN actuation, the run guard a
+  non-finite state);
 - it needs a C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH) when the
   diagram is built; a missing or failing one is a :class:`CompileError`, one line. The source
   and the library are written to a private temporary folder that is removed once the library
