@@ -25,7 +25,7 @@ import numpy as np
 from satfault_drake.files import not_allowed
 from satfault_drake.robot import RobotModel
 from satfault_drake.scenario import Scenario, ScenarioError, Sizes, condition_warnings
-from satfault_drake.systems.compiled import compiler
+from satfault_drake.systems.compiled import NO_COMPILER, compiler
 from satfault_drake.systems.desired_trajectory import desired, trajectory_arrays
 
 # Spacing of the checked points of the desired path [s], at most this many points.
@@ -45,14 +45,7 @@ def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
     """
     robot.check_backend(scenario.backend)
     if scenario.backend == "compiled" and compiler() is None:
-        raise ScenarioError(
-            not_allowed(
-                "backend",
-                scenario.backend,
-                "compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC) and none "
-                "was found: use fused",
-            )
-        )
+        raise ScenarioError(not_allowed("backend", scenario.backend, NO_COMPILER))
     if not scenario.actuator.u_max:  # [] takes the URDF's effort limits (refused where missing)
         scenario.actuator.u_max = robot.effort_limits(field="actuator.u_max")
     n, p, w = robot.n, robot.p, robot.w

@@ -528,11 +528,9 @@ class RobotModel:
             self._fast = (model, *model.point_on(self._ee))
 
     def check_backend(self, backend: str) -> None:
-        """Refuses the ``symbolic``, ``fused`` and ``compiled`` backends (symbolic
+        """Refuses every backend but ``python`` (the others are built of symbolic
         expressions) for an arm whose regressor has no symbolic form."""
-        if backend in ("symbolic", "fused", "compiled") and not getattr(
-            self.regressor, "symbolic", True
-        ):
+        if backend != "python" and not getattr(self.regressor, "symbolic", True):
             raise ScenarioError(
                 f"backend: {backend!r} is not allowed for this arm (n = {self.n} joints); its "
                 "regressor is numeric (Newton–Euler): use backend: python"

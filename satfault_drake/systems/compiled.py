@@ -72,6 +72,18 @@ _RELATION = {F.Eq: "==", F.Neq: "!=", F.Gt: ">", F.Geq: ">=", F.Lt: "<", F.Leq: 
 _LIBRARIES: dict[str, ctypes.CDLL] = {}  # source hash -> the loaded library, for this process
 
 
+# Why backend compiled is refused without a compiler (checks.py refuses the scenario with it).
+NO_COMPILER = (
+    "compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC) and none was found: "
+    "use fused"
+)
+
+
+def unset_function(*args: object) -> None:
+    """What a compiled system or readout calls before its library is attached: an error."""
+    raise RuntimeError("compiled: the function was not attached (the library not compiled)")
+
+
 class CompileError(BadInput):
     """The C compiler is missing, failed or timed out: one line (exit status 2 in the CLI)."""
 
@@ -241,10 +253,7 @@ def compile_library(source: str) -> ctypes.CDLL:
         return _LIBRARIES[key]
     cc = compiler()
     if cc is None:
-        raise CompileError(
-            "backend compiled needs a C compiler (cc, gcc or clang on the PATH, or $CC); "
-            "none was found: use backend fused"
-        )
+        raise CompileError(f"backend {NO_COMPILER}")
     with tempfile.TemporaryDirectory(prefix="satfault-kernel-") as folder:
         c_file, library = os.path.join(folder, "loop.c"), os.path.join(folder, "loop.so")
         with open(c_file, "w") as f:
@@ -277,7 +286,8 @@ class CompiledSystem(LeafSystem):
     ) -> None:
         super().__init__()
         self.set_name(name)
-        self._kernel = kernel  # (None until set_kernel: compiled with the readouts, once)
+        # (set_kernel gives it when the library, the loop's and the readouts', is compiled)
+        self._kernel: Callable = kernel or unset_function
         self._u_port = self.DeclareVectorInputPort("u0", inputs)
         self._u = np.zeros(inputs)  # the kernel reads u from here, writes y there
         self._y = np.zeros(outputs)
@@ -294,6 +304,5 @@ class CompiledSystem(LeafSystem):
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         self._u[:] = self._u_port.Eval(context)
-        assert self._kernel is not None
         self._kernel(self._u_ptr, context.get_time(), self._y_ptr)
         output.SetFromVector(self._y)

@@ -158,7 +158,8 @@ class CompiledReadout(Readout):
         signals: list[tuple[str, int]],
         inputs: list[tuple[str, int]],
     ) -> None:
-        self._batch = batch  # (None until set_batch: compiled with the loop, once)
+        # (set_batch gives it when the library, the loop's and the readouts', is compiled)
+        self._batch: Callable = batch or compiled.unset_function
         self.diagram = None
         self.signals = signals
         self.inputs = inputs
@@ -175,7 +176,6 @@ class CompiledReadout(Readout):
         t = np.ascontiguousarray(t, dtype=float)
         u = np.ascontiguousarray(inputs, dtype=float)
         rows = np.empty((t.size, self._width))
-        assert self._batch is not None
         m = u.shape[1] if u.ndim == 2 else 0
         self._batch(u.ctypes.data, t.ctypes.data, t.size, m, self._width, rows.ctypes.data)
         return self._split(rows, axis=1)
