@@ -210,13 +210,16 @@ def run_simulation(
     bar = _progress_bar(duration) if progress else None
     guard = _RunGuard(built, context)
 
+    succeeded, check = EventStatus.Succeeded(), guard.check  # made once: a new EventStatus
+    # cost about 5 µs a step, the run's whole monitor otherwise about 1 µs (README, Performance)
+
     def monitor(root_context: Any) -> EventStatus:
-        stop = guard.check(root_context)
+        stop = check(root_context)
         if stop is not None:
             return EventStatus.ReachedTermination(built.diagram, stop)
         if bar is not None:
             bar.update(root_context.get_time())
-        return EventStatus.Succeeded()
+        return succeeded
 
     # Nothing integrated (a sampled loop on a discrete plant): every step is an event and none
     # can stall, so the guard checks between advances of one log period instead of after each
@@ -429,6 +432,9 @@ class _RunGuard:
                 context = block.GetMyContextFromRoot(root_context)
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
+        self._estimate_bound = np.concatenate(  # every estimate's entries, checked at once
+            [np.full(port.size(), limit) for _, _, port, _, limit in self._estimates] or [[]]
+        )
         self._J: Callable[[float], Any]  # J at the time given, from the run's context
         if built.jacobian is not None:  # the fused controller: J from its readout
             fused: Any = built.systems[FUSED_NAME]
@@ -457,13 +463,9 @@ class _RunGuard:
     def start(self) -> None:
         self._deadline = time.perf_counter() + self._cap
 
-    def _stalled(self, t: float) -> str | None:
-        """Stops a run whose steps stay below the floor for limits.stall_steps steps in a row."""
-        short = t - self._t_prev < self._stall_floor
-        self._t_prev = t
-        self._short_steps = self._short_steps + 1 if short else 0
-        if self._short_steps < self._lim.stall_steps:
-            return None
+    def _stalled(self) -> str:
+        """Stops a run whose steps stayed below the floor for limits.stall_steps steps in a
+        row (counted by :meth:`check`)."""
         return self._stop(
             "stalled",
             f"{self._lim.stall_steps} integrator steps in a row shorter than "
@@ -489,8 +491,14 @@ class _RunGuard:
 
     def check(self, root_context: Any) -> str | None:
         t = root_context.get_time()
-        if self._stall_floor > 0 and self._stalled(t) is not None:
-            return self.reason
+        # the stall's count, written out here (the check runs after every step)
+        if t - self._t_prev < self._stall_floor:
+            self._short_steps += 1
+            if self._short_steps >= self._lim.stall_steps:
+                return self._stalled()
+        else:
+            self._short_steps = 0
+        self._t_prev = t
         self._steps += 1
         if t < self._next_full and self._steps < FULL_CHECK_STEPS:
             return None
@@ -506,9 +514,13 @@ class _RunGuard:
         x = self._plant.GetPositionsAndVelocities(self._plant_context)  # a discrete plant's too
         if not (np.isfinite(x).all() and (np.abs(x[self._n :]) <= self._lim.max_velocity).all()):
             return self._diagnose(state)
-        for label, system, port, context, limit in self._estimates:
-            values = port.Eval(context)
-            if not (np.abs(values) <= limit).all():
+        estimates = [port.Eval(context) for _, _, port, context, _ in self._estimates]
+        if estimates and not (np.abs(np.concatenate(estimates)) <= self._estimate_bound).all():
+            for (label, system, _, _, limit), values in zip(
+                self._estimates, estimates, strict=True
+            ):
+                if (np.abs(values) <= limit).all():
+                    continue
                 if not np.all(np.isfinite(values)):
                     return self._stop("diverged", f"non-finite {label} ({system.get_name()})")
                 return self._stop(
@@ -549,7 +561,7 @@ class _RunGuard:
     def _check_condition(self, t: float) -> str | None:
         """Stops the run near a singular configuration (unless the reference is damped)."""
         J = np.asarray(self._J(t)).reshape(self._p, self._n)
-        cond = condition_number(J) if np.all(np.isfinite(J)) else math.inf
+        cond = condition_number(J) if np.isfinite(J).all() else math.inf
         self.max_condition = max(self.max_condition, cond)
         if cond <= self._lim.max_jacobian_condition or self._damped:
             return None

@@ -50,13 +50,13 @@ EXPRESSIONS = [
 
 def _kernel(outputs, levels=()):  # noqa: ANN001, ANN202
     source = compiled.c_source([x, y, z], t, list(levels), list(outputs))
-    return compiled.compile_kernel(source)
+    return compiled.compile_kernel(source, "loop", 3, len(outputs))
 
 
 def _call(kernel, u, time, size):  # noqa: ANN001, ANN202
     u = np.ascontiguousarray(u, dtype=float)
     out = np.zeros(size)
-    kernel(u.ctypes.data, time, out.ctypes.data)
+    kernel(u, time, out)
     return out
 
 
@@ -101,7 +101,7 @@ def test_a_division_by_zero_gives_ieee_inf_where_drakes_interpreter_throws():
 
 def test_a_compiler_error_is_reported_in_one_line():
     with pytest.raises(compiled.CompileError, match=r"^backend compiled: \S+ failed: .*error"):
-        compiled.compile_kernel("this is not C")
+        compiled.compile_kernel("this is not C", "loop", 1, 1)
 
 
 def test_a_failing_compiler_stops_the_run_in_one_line_before_anything_is_written(tmp_path):
@@ -125,9 +125,9 @@ def test_the_loop_and_its_readouts_are_one_compile(monkeypatch):
     sources = []
     original = compiled.compile_library
 
-    def counted(source):  # noqa: ANN001, ANN202
+    def counted(source, entry_points=()):  # noqa: ANN001, ANN202
         sources.append(source)
-        return original(source)
+        return original(source, entry_points)
 
     monkeypatch.setattr(compiled, "compile_library", counted)
     over = {"backend": "compiled", "controller.gains.K": 101.0}  # a source not yet compiled
@@ -140,6 +140,44 @@ def test_the_loop_and_its_readouts_are_one_compile(monkeypatch):
 def test_a_library_is_compiled_once_per_process():
     source = compiled.c_source([x, y, z], t, [], [x + y + z + 0.125])
     assert compiled.compile_library(source) is compiled.compile_library(source)
+
+
+def test_the_loop_is_called_as_an_extension_modules_function_where_pythons_headers_are():
+    """The loop's entry point skips ctypes (about 3 µs a call in a simulation's loop); it
+    gives the ctypes function's values, and refuses arrays of the wrong size or type."""
+    assert compiled.python_include() is not None  # this machine has Python.h
+    source = compiled.c_source([x, y, z], t, [], EXPRESSIONS, "kinds")
+    library = compiled.compile_library(source, [("kinds", 3, len(EXPRESSIONS))])
+    assert library.module is not None
+    fast = compiled.kernel(library, "kinds", 3, len(EXPRESSIONS))
+    assert type(fast).__name__ == "builtin_function_or_method"
+    slow = compiled.kernel(compiled.compile_library(source), "kinds", 3, len(EXPRESSIONS))
+    assert type(slow).__name__ == "function"  # the ctypes call behind the arrays' check
+    u = np.array([0.3, 0.6, -1.1])
+    np.testing.assert_array_equal(
+        _call(fast, u, 2.5, len(EXPRESSIONS)), _call(slow, u, 2.5, len(EXPRESSIONS))
+    )
+    for call in (fast, slow):
+        with pytest.raises(ValueError, match="u must be 3 and y 13 float64 values"):
+            call(np.zeros(2), 0.0, np.zeros(len(EXPRESSIONS)))
+        with pytest.raises(ValueError, match="u must be 3 and y 13 float64 values"):
+            call(u, 0.0, np.zeros(len(EXPRESSIONS), dtype=np.float32))
+    with pytest.raises(TypeError):
+        fast(u, "t", np.zeros(len(EXPRESSIONS)))
+
+
+def test_without_pythons_headers_the_loop_runs_through_ctypes(monkeypatch):
+    monkeypatch.setattr(compiled, "python_include", lambda: None)
+    over = {"backend": "compiled", "controller.gains.K": 102.0, "duration": 0.2}
+    scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides=over)
+    built = build_diagram(scenario)
+    hot = built.systems["fused_controller"].GetSubsystemByName("fused_controller_hot")
+    assert type(hot._kernel).__name__ == "function"
+    monkeypatch.undo()
+    fast = run_simulation(scenario)
+    slow = run_simulation(scenario, built=built)
+    assert slow.summary["status"] == fast.summary["status"] == "completed"
+    np.testing.assert_allclose(slow.log["q"], fast.log["q"], rtol=0, atol=1e-13)
 
 
 @pytest.mark.parametrize("case", BACKEND_CASES)

@@ -7,8 +7,11 @@ the blocks' declarations and plans the shared values), written out as one C func
 ``std::pow`` calls and 350 map lookups for the fig3 loop); the compiled function is the
 same arithmetic as straight-line code. pydrake 1.51 binds no ``symbolic::CodeGen`` and its wheel
 has no C++ headers, so the generator here is the project's own and the function is called
-from one Python ``LeafSystem`` (:class:`CompiledSystem`) through ``ctypes``: one crossing
-into Python per evaluation of the loop, where the fused backend has none. The readouts (the
+from one Python ``LeafSystem`` (:class:`CompiledSystem`): one crossing into Python per
+evaluation of the loop, where the fused backend has none. The library is also a Python
+extension module whose function calls the loop directly (Python's C headers, ``Python.h``, are
+needed for it; without them the loop is called through ``ctypes``, whose argument conversion
+cost about 3 µs of the 22 µs of an evaluation in the loop). The readouts (the
 log's signals, computed after the run from the logged inputs, and J for the run guard) are
 compiled the same way, each a ``batch`` function over all samples in one call
 (:class:`~satfault_drake.systems.fused.CompiledReadout`).
@@ -33,12 +36,16 @@ What changes against the interpreted expressions:
 from __future__ import annotations
 
 import ctypes
+import dataclasses as dc
 import hashlib
+import importlib.util
 import os
 import shutil
 import subprocess
+import sysconfig
 import tempfile
 from collections.abc import Callable, Sequence
+from types import ModuleType
 
 import numpy as np
 import pydrake.symbolic as sym
@@ -69,7 +76,19 @@ _UNARY = {
     K.Floor: "floor",
 }
 _RELATION = {F.Eq: "==", F.Neq: "!=", F.Gt: ">", F.Geq: ">=", F.Lt: "<", F.Leq: "<="}
-_LIBRARIES: dict[str, ctypes.CDLL] = {}  # source hash -> the loaded library, for this process
+
+
+@dc.dataclass(frozen=True)
+class Library:
+    """A compiled library of :func:`c_source` functions."""
+
+    cdll: ctypes.CDLL  # every function, called through ctypes (the readouts' batches)
+    # The loop functions as a Python extension module's functions, called with no ctypes
+    # conversion (None when Python's C headers are not installed: ctypes then).
+    module: ModuleType | None
+
+
+_LIBRARIES: dict[str, Library] = {}  # source hash -> the loaded library, for this process
 
 
 # Why backend compiled is refused without a compiler (checks.py refuses the scenario with it).
@@ -223,44 +242,127 @@ def _compound(e: sym.Expression) -> bool:
     return e.get_kind() not in (K.Var, K.Constant)
 
 
-def compile_kernel(source: str, name: str = "loop") -> Callable:
-    """The function ``name`` of the C ``source`` (:func:`c_source`), compiled and loaded."""
-    return kernel(compile_library(source), name)
+def compile_kernel(source: str, name: str, inputs: int, outputs: int) -> Callable:
+    """The function ``name`` of the C ``source`` (:func:`c_source`), of ``inputs`` inputs
+    and ``outputs`` outputs, compiled and loaded (:func:`kernel`)."""
+    return kernel(compile_library(source, [(name, inputs, outputs)]), name, inputs, outputs)
 
 
-def kernel(library: ctypes.CDLL, name: str) -> Callable:
-    """The function ``name`` of a library of :func:`c_source` functions, typed."""
-    function = getattr(library, name)
+def kernel(library: Library, name: str, inputs: int, outputs: int) -> Callable:
+    """The function ``name`` of a library of :func:`c_source` functions, called as
+    ``f(u, t, y)`` with ``u`` and ``y`` float64 arrays of ``inputs`` and ``outputs`` values
+    (``y`` written): the extension module's entry point when the library has one, else the
+    ctypes function behind a check of the arrays."""
+    if library.module is not None and hasattr(library.module, name):
+        return getattr(library.module, name)
+    function = getattr(library.cdll, name)
     function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
     function.restype = None
-    return function
+
+    def call(u: np.ndarray, t: float, y: np.ndarray) -> None:
+        for array, size in ((u, inputs), (y, outputs)):
+            if array.dtype != np.float64 or array.size != size or not array.flags.c_contiguous:
+                raise ValueError(
+                    f"{name}: u must be {inputs} and y {outputs} float64 values, contiguous"
+                )
+        function(u.ctypes.data, t, y.ctypes.data)
+
+    return call
 
 
-def batch(library: ctypes.CDLL, name: str) -> Callable:
+def batch(library: Library, name: str) -> Callable:
     """The function ``name``_batch of a library of :func:`c_source` functions, typed."""
-    function = getattr(library, f"{name}_batch")
+    function = getattr(library.cdll, f"{name}_batch")
     function.argtypes = [ctypes.c_void_p, ctypes.c_void_p, *[ctypes.c_long] * 3, ctypes.c_void_p]
     function.restype = None
     return function
 
 
-def compile_library(source: str) -> ctypes.CDLL:
+def python_include() -> str | None:
+    """The folder of Python's C headers (Python.h), None when they are not installed."""
+    folder = sysconfig.get_paths().get("include")
+    return folder if folder and os.path.isfile(os.path.join(folder, "Python.h")) else None
+
+
+def _module_source(module: str, names: Sequence[tuple[str, int, int]]) -> str:
+    """The C of an extension module ``module`` whose functions ``name(u, t, y)`` call the
+    :func:`c_source` functions of those names, for each (name, inputs, outputs) of ``names``:
+    ``u`` and ``y`` contiguous float64 buffers of those sizes (numpy arrays, checked), ``t``
+    the time. A call through ctypes converts its arguments through libffi: about 3 µs in a
+    simulation's loop against 0.3 µs for this (README, Performance)."""
+    lines = ["#define PY_SSIZE_T_CLEAN", "#include <Python.h>"]
+    for name, m, p in names:
+        lines += [
+            f"static PyObject *{name}_py(PyObject *self, PyObject *const *a, Py_ssize_t n) {{",
+            "  (void)self;",
+            "  Py_buffer u, y;",
+            "  if (n != 3) {",
+            f'    PyErr_SetString(PyExc_TypeError, "{name}(u, t, y): 3 arguments");',
+            "    return NULL;",
+            "  }",
+            "  double t = PyFloat_AsDouble(a[1]);",
+            "  if (t == -1.0 && PyErr_Occurred()) return NULL;",
+            "  const int in = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;",
+            "  if (PyObject_GetBuffer(a[0], &u, in) < 0) return NULL;",
+            "  if (PyObject_GetBuffer(a[2], &y, in | PyBUF_WRITABLE) < 0) {",
+            "    PyBuffer_Release(&u);",
+            "    return NULL;",
+            "  }",
+            f"  if (u.len != {8 * m} || y.len != {8 * p} || u.itemsize != 8 || y.itemsize != 8",
+            "      || !u.format || !y.format || u.format[0] != 'd' || y.format[0] != 'd') {",
+            "    PyBuffer_Release(&u);",
+            "    PyBuffer_Release(&y);",
+            "    PyErr_SetString(PyExc_ValueError,",
+            f'      "{name}: u must be {m} and y {p} float64 values, contiguous");',
+            "    return NULL;",
+            "  }",
+            f"  {name}((const double *)u.buf, t, (double *)y.buf);",
+            "  PyBuffer_Release(&u);",
+            "  PyBuffer_Release(&y);",
+            "  Py_RETURN_NONE;",
+            "}",
+        ]
+    lines.append("static PyMethodDef methods[] = {")
+    lines += [
+        f'  {{"{name}", (PyCFunction)(void (*)(void)){name}_py, METH_FASTCALL, NULL}},'
+        for name, _, _ in names
+    ]
+    lines += [
+        "  {NULL, NULL, 0, NULL}",
+        "};",
+        f'static struct PyModuleDef module = {{PyModuleDef_HEAD_INIT, "{module}", NULL, -1,',
+        "  methods};",
+        f"PyMODINIT_FUNC PyInit_{module}(void) {{ return PyModule_Create(&module); }}",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def compile_library(source: str, entry_points: Sequence[tuple[str, int, int]] = ()) -> Library:
     """The C ``source`` (one or more :func:`c_source` functions) compiled and loaded, kept for
-    the process by the source's hash. Raises CompileError when there is no C compiler, or with
-    the compiler's first error line when it fails or takes over COMPILE_TIMEOUT_S."""
-    key = hashlib.sha256(source.encode()).hexdigest()
+    the process by the source's hash; the functions of ``entry_points`` (name, inputs,
+    outputs) also as a Python extension module's (:func:`kernel`) when Python's headers are
+    installed. Raises
+    CompileError when there is no C compiler, or with the compiler's first error line when it
+    fails or takes over COMPILE_TIMEOUT_S."""
+    include = python_include() if entry_points else None
+    key = hashlib.sha256(f"{source}\n{list(entry_points)}\n{include}".encode()).hexdigest()
     if key in _LIBRARIES:
         return _LIBRARIES[key]
     cc = compiler()
     if cc is None:
         raise CompileError(f"backend {NO_COMPILER}")
+    module_name = f"_satfault_kernel_{key[:16]}"
+    if include is not None:
+        source = f"{source}\n{_module_source(module_name, entry_points)}"
+    flags = [*CFLAGS, *(["-I", include] if include else [])]
     with tempfile.TemporaryDirectory(prefix="satfault-kernel-") as folder:
         c_file, library = os.path.join(folder, "loop.c"), os.path.join(folder, "loop.so")
         with open(c_file, "w") as f:
             f.write(source)
         try:
             done = subprocess.run(
-                [cc, *CFLAGS, "-o", library, c_file, "-lm"],
+                [cc, *flags, "-o", library, c_file, "-lm"],
                 capture_output=True,
                 text=True,
                 timeout=COMPILE_TIMEOUT_S,
@@ -272,7 +374,13 @@ def compile_library(source: str) -> ctypes.CDLL:
         if done.returncode != 0:
             first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
             raise CompileError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
-        loaded = ctypes.CDLL(library)  # loaded: the file may go
+        module = None
+        if include is not None:  # loaded as a module, not entered in sys.modules
+            spec = importlib.util.spec_from_file_location(module_name, library)
+            assert spec is not None and spec.loader is not None
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+        loaded = Library(ctypes.CDLL(library), module)  # loaded: the file may go
     _LIBRARIES[key] = loaded
     return loaded
 
@@ -289,9 +397,7 @@ class CompiledSystem(LeafSystem):
         # (set_kernel gives it when the library, the loop's and the readouts', is compiled)
         self._kernel: Callable = kernel or unset_function
         self._u_port = self.DeclareVectorInputPort("u0", inputs)
-        self._u = np.zeros(inputs)  # the kernel reads u from here, writes y there
-        self._y = np.zeros(outputs)
-        self._u_ptr, self._y_ptr = self._u.ctypes.data, self._y.ctypes.data
+        self._y = np.zeros(outputs)  # the kernel writes y here
         tickets = {self.input_port_ticket(self._u_port.get_index())}
         if time:
             tickets.add(self.time_ticket())
@@ -303,6 +409,5 @@ class CompiledSystem(LeafSystem):
         self._kernel = kernel
 
     def _calc(self, context: Context, output: BasicVector) -> None:
-        self._u[:] = self._u_port.Eval(context)
-        self._kernel(self._u_ptr, context.get_time(), self._y_ptr)
+        self._kernel(self._u_port.Eval(context), context.get_time(), self._y)
         output.SetFromVector(self._y)

@@ -32,7 +32,6 @@ the blocks' ports, so the diagram wires the fused controller as it wires the blo
 
 from __future__ import annotations
 
-import ctypes
 import dataclasses as dc
 from collections.abc import Callable
 
@@ -150,27 +149,30 @@ class Readout:
 
 class CompiledReadout(Readout):
     """The readout as a compiled function (``backend: compiled``,
-    :func:`satfault_drake.systems.compiled.batch`): the signals at every sample in one call."""
+    :func:`satfault_drake.systems.compiled.batch`): the signals at every sample in one call,
+    or at one sample (the run guard's J) through the loop's kind of call
+    (:func:`satfault_drake.systems.compiled.kernel`)."""
 
-    def __init__(
-        self,
-        batch: Callable | None,
-        signals: list[tuple[str, int]],
-        inputs: list[tuple[str, int]],
-    ) -> None:
-        # (set_batch gives it when the library, the loop's and the readouts', is compiled)
-        self._batch: Callable = batch or compiled.unset_function
+    def __init__(self, signals: list[tuple[str, int]], inputs: list[tuple[str, int]]) -> None:
+        # (attach gives the functions when the library, the loop's and the readouts', is
+        # compiled)
+        self._batch: Callable = compiled.unset_function
+        self._one: Callable = compiled.unset_function
         self.diagram = None
         self.signals = signals
         self.inputs = inputs
         self._width = sum(size for _, size in signals)
+        self._row = np.empty(self._width)
 
-    def set_batch(self, batch: Callable) -> None:
-        self._batch = batch
+    def attach(self, library: compiled.Library, name: str) -> None:
+        """Takes the readout's functions ``name`` (one sample) and ``name``_batch."""
+        m = sum(size for _, size in self.inputs)
+        self._batch = compiled.batch(library, name)
+        self._one = compiled.kernel(library, name, m, self._width)
 
     def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
-        rows = self.over(np.array([t]), np.asarray(inputs, dtype=float)[None, :])
-        return {name: value[0] for name, value in rows.items()}
+        self._one(np.ascontiguousarray(inputs, dtype=float), t, self._row)
+        return self._split(self._row.copy())
 
     def over(self, t: np.ndarray, inputs: np.ndarray) -> dict[str, np.ndarray]:
         t = np.ascontiguousarray(t, dtype=float)
@@ -226,7 +228,9 @@ class _Fusion:
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
         self.compiled = False  # the loop as one compiled function (systems/compiled.py)
         self.sources_c: list[str] = []  # compiled: each function's C, one library for all
-        self.attach: list[Callable[[ctypes.CDLL], None]] = []  # gives each its function
+        self.attach: list[Callable[[compiled.Library], None]] = []  # gives each its function
+        # compiled: the functions called in the loop (name, inputs, outputs)
+        self.entry_points: list[tuple[str, int, int]] = []
         self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -392,7 +396,7 @@ class _Fusion:
         readout = self._readout(wanted, first)
         jacobian = self._readout(J, first) if J else None
         if self.sources_c:  # the loop and the readouts: one compile
-            library = compiled.compile_library("\n".join(self.sources_c))
+            library = compiled.compile_library("\n".join(self.sources_c), self.entry_points)
             for attach in self.attach:
                 attach(library)
         return FusedController(diagram, readout, jacobian)
@@ -409,8 +413,9 @@ class _Fusion:
             levels, finals = self._plan(values, first)
             name = f"readout{len(self.sources_c)}"
             self.sources_c.append(compiled.c_source(first, self.t, levels, finals, name))
-            readout = CompiledReadout(None, signals, layout)
-            self.attach.append(lambda lib: readout.set_batch(compiled.batch(lib, name)))
+            readout = CompiledReadout(signals, layout)
+            self.entry_points.append((name, len(first), readout._width))
+            self.attach.append(lambda lib: readout.attach(lib, name))
             return readout
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
@@ -514,13 +519,16 @@ class _Fusion:
     ) -> OutputPort:
         """The planned values as one compiled function in one system (systems/compiled.py)."""
         self.sources_c.append(compiled.c_source(carried, self.t, levels, finals, name))
+        self.entry_points.append((name, len(carried), len(finals)))
         timed = any(
             v.get_id() == self.t.get_id()
             for e in [*finals, *(e for level in levels for _, e in level)]
             for v in e.GetVariables()
         )
         system = compiled.CompiledSystem(f"{NAME}_{name}", None, len(carried), len(finals), timed)
-        self.attach.append(lambda lib: system.set_kernel(compiled.kernel(lib, name)))
+        self.attach.append(
+            lambda lib: system.set_kernel(compiled.kernel(lib, name, len(carried), len(finals)))
+        )
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
         return system.get_output_port()
