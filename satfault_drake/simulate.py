@@ -433,7 +433,8 @@ class _RunGuard:
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
         self._estimate_bound = np.concatenate(  # every estimate's entries, checked at once
-            [np.full(port.size(), limit) for _, _, port, _, limit in self._estimates] or [np.zeros(0)]
+            [np.full(port.size(), limit) for _, _, port, _, limit in self._estimates]
+            or [np.zeros(0)]
         )
         self._J: Callable[[float], Any]  # J at the time given, from the run's context
         if built.jacobian is not None:  # the fused controller: J from its readout
