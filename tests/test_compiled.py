@@ -166,6 +166,16 @@ def test_the_loop_is_called_as_an_extension_modules_function_where_pythons_heade
         fast(u, "t", np.zeros(len(EXPRESSIONS)))
 
 
+def test_headers_that_do_not_compile_leave_the_library_to_ctypes(monkeypatch, tmp_path):
+    (tmp_path / "Python.h").write_text("#error these headers are broken\n")
+    monkeypatch.setattr(compiled, "python_include", lambda: str(tmp_path))
+    source = compiled.c_source([x, y, z], t, [], [x * y - z + 0.375], "broken_headers")
+    library = compiled.compile_library(source, [("broken_headers", 3, 1)])
+    assert library.module is None
+    call = compiled.kernel(library, "broken_headers", 3, 1)
+    np.testing.assert_allclose(_call(call, [0.5, 0.25, 1.0], 0.0, 1), [0.5 * 0.25 - 1.0 + 0.375])
+
+
 def test_without_pythons_headers_the_loop_runs_through_ctypes(monkeypatch):
     monkeypatch.setattr(compiled, "python_include", lambda: None)
     over = {"backend": "compiled", "controller.gains.K": 102.0, "duration": 0.2}

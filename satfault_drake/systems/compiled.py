@@ -342,9 +342,9 @@ def compile_library(source: str, entry_points: Sequence[tuple[str, int, int]] = 
     """The C ``source`` (one or more :func:`c_source` functions) compiled and loaded, kept for
     the process by the source's hash; the functions of ``entry_points`` (name, inputs,
     outputs) also as a Python extension module's (:func:`kernel`) when Python's headers are
-    installed. Raises
-    CompileError when there is no C compiler, or with the compiler's first error line when it
-    fails or takes over COMPILE_TIMEOUT_S."""
+    installed and compile (else the library alone, called through ctypes). Raises CompileError
+    when there is no C compiler, or with the compiler's first error line when it fails or
+    takes over COMPILE_TIMEOUT_S."""
     include = python_include() if entry_points else None
     key = hashlib.sha256(f"{source}\n{list(entry_points)}\n{include}".encode()).hexdigest()
     if key in _LIBRARIES:
@@ -353,36 +353,58 @@ def compile_library(source: str, entry_points: Sequence[tuple[str, int, int]] = 
     if cc is None:
         raise CompileError(f"backend {NO_COMPILER}")
     module_name = f"_satfault_kernel_{key[:16]}"
-    if include is not None:
-        source = f"{source}\n{_module_source(module_name, entry_points)}"
-    flags = [*CFLAGS, *(["-I", include] if include else [])]
     with tempfile.TemporaryDirectory(prefix="satfault-kernel-") as folder:
-        c_file, library = os.path.join(folder, "loop.c"), os.path.join(folder, "loop.so")
-        with open(c_file, "w") as f:
-            f.write(source)
-        try:
-            done = subprocess.run(
-                [cc, *flags, "-o", library, c_file, "-lm"],
-                capture_output=True,
-                text=True,
-                timeout=COMPILE_TIMEOUT_S,
-            )
-        except subprocess.TimeoutExpired:
-            raise CompileError(
-                f"backend compiled: {os.path.basename(cc)} took over {COMPILE_TIMEOUT_S:g} s"
-            ) from None
-        if done.returncode != 0:
-            first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
-            raise CompileError(f"backend compiled: {os.path.basename(cc)} failed: {first}")
-        module = None
-        if include is not None:  # loaded as a module, not entered in sys.modules
-            spec = importlib.util.spec_from_file_location(module_name, library)
-            assert spec is not None and spec.loader is not None
-            module = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(module)
-        loaded = Library(ctypes.CDLL(library), module)  # loaded: the file may go
+        library, module = os.path.join(folder, "loop.so"), None
+        if include is not None:  # the loop's entry points too; if the headers fail, ctypes
+            with_module = f"{source}\n{_module_source(module_name, entry_points)}"
+            if _build(cc, with_module, [*CFLAGS, "-I", include], library) is None:
+                module = _load_module(module_name, library)
+        if module is None:  # (a file of its own: the first may be loaded)
+            library = os.path.join(folder, "plain.so")
+            error = _build(cc, source, list(CFLAGS), library)
+            if error is not None:
+                raise CompileError(error)
+        loaded = Library(ctypes.CDLL(library), module)  # loaded: the files may go
     _LIBRARIES[key] = loaded
     return loaded
+
+
+def _build(cc: str, source: str, flags: list[str], library: str) -> str | None:
+    """Compiles ``source`` into the shared library ``library`` (its C file beside it);
+    returns None, or the one-line reason it failed. Raises CompileError when it takes over
+    COMPILE_TIMEOUT_S."""
+    c_file = f"{os.path.splitext(library)[0]}.c"
+    with open(c_file, "w") as f:
+        f.write(source)
+    try:
+        done = subprocess.run(
+            [cc, *flags, "-o", library, c_file, "-lm"],
+            capture_output=True,
+            text=True,
+            timeout=COMPILE_TIMEOUT_S,
+        )
+    except subprocess.TimeoutExpired:
+        raise CompileError(
+            f"backend compiled: {os.path.basename(cc)} took over {COMPILE_TIMEOUT_S:g} s"
+        ) from None
+    if done.returncode == 0:
+        return None
+    first = (done.stderr.strip().splitlines() or ["(no message)"])[0]
+    return f"backend compiled: {os.path.basename(cc)} failed: {first}"
+
+
+def _load_module(name: str, library: str) -> ModuleType | None:
+    """The extension module ``name`` of ``library``, not entered in sys.modules; None when
+    it does not load."""
+    try:
+        spec = importlib.util.spec_from_file_location(name, library)
+        if spec is None or spec.loader is None:
+            return None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    except ImportError:
+        return None
+    return module
 
 
 class CompiledSystem(LeafSystem):
