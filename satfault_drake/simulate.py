@@ -210,8 +210,8 @@ def run_simulation(
     bar = _progress_bar(duration) if progress else None
     guard = _RunGuard(built, context)
 
-    succeeded, check = EventStatus.Succeeded(), guard.check  # made once: a new EventStatus
-    # cost about 5 µs a step, the run's whole monitor otherwise about 1 µs (README, Performance)
+    # Made once, not at every step (the monitor runs after each step: README, Performance).
+    succeeded, check = EventStatus.Succeeded(), guard.check
 
     def monitor(root_context: Any) -> EventStatus:
         stop = check(root_context)
