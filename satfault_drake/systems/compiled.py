@@ -258,14 +258,19 @@ def kernel(library: Library, name: str, inputs: int, outputs: int) -> Callable:
     function = getattr(library.cdll, name)
     function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
     function.restype = None
+    # Buffers of its own, their addresses taken once (an array's .ctypes.data costs more than
+    # the call); u is copied in, y out.
+    u_buffer, y_buffer = np.zeros(inputs), np.zeros(outputs)
+    u_address, y_address = u_buffer.ctypes.data, y_buffer.ctypes.data
 
     def call(u: np.ndarray, t: float, y: np.ndarray) -> None:
-        for array, size in ((u, inputs), (y, outputs)):
-            if array.dtype != np.float64 or array.size != size or not array.flags.c_contiguous:
-                raise ValueError(
-                    f"{name}: u must be {inputs} and y {outputs} float64 values, contiguous"
-                )
-        function(u.ctypes.data, t, y.ctypes.data)
+        if u.shape != (inputs,) or y.shape != (outputs,) or y.dtype != np.float64:
+            raise ValueError(
+                f"{name}: u must be {inputs} and y {outputs} float64 values, contiguous"
+            )
+        u_buffer[:] = u
+        function(u_address, t, y_address)
+        y[:] = y_buffer
 
     return call
 
@@ -288,8 +293,8 @@ def _module_source(module: str, names: Sequence[tuple[str, int, int]]) -> str:
     """The C of an extension module ``module`` whose functions ``name(u, t, y)`` call the
     :func:`c_source` functions of those names, for each (name, inputs, outputs) of ``names``:
     ``u`` and ``y`` contiguous float64 buffers of those sizes (numpy arrays, checked), ``t``
-    the time. A call through ctypes converts its arguments through libffi: about 3 µs in a
-    simulation's loop against 0.3 µs for this (README, Performance)."""
+    the time. A call through ctypes converts its arguments through libffi: about 3.5 µs in a
+    simulation's loop; this call, the C included, about 0.5 µs (README, Performance)."""
     lines = ["#define PY_SSIZE_T_CLEAN", "#include <Python.h>"]
     for name, m, p in names:
         lines += [
