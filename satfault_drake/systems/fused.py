@@ -414,7 +414,7 @@ class _Fusion:
             name = f"readout{len(self.sources_c)}"
             self.sources_c.append(compiled.c_source(first, self.t, levels, finals, name))
             readout = CompiledReadout(signals, layout)
-            self.entry_points.append((name, len(first), readout._width))
+            self.entry_points.append((name, len(first), sum(size for _, size in signals)))
             self.attach.append(lambda lib: readout.attach(lib, name))
             return readout
         builder = DiagramBuilder()
