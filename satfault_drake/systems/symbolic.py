@@ -3,9 +3,14 @@
 :func:`symbolic_system` calls a :class:`~satfault_drake.systems.block.Block`'s equation on
 symbolic variables (one vector per input port) and makes of the expressions a
 ``SymbolicVectorSystem`` that Drake evaluates in C++, with no Python call per evaluation, in a
-small Diagram (a Multiplexer in front, a Demultiplexer behind) with the same named ports as the
-block's Python form, so both are wired by the same code. Values the equation shares
-(:class:`~satfault_drake.ops.StagedOps`) are evaluated once, in stages, each by its own system.
+small Diagram with the same named ports as the block's Python form, so both are wired by the
+same code. Values the equation shares (:class:`~satfault_drake.ops.StagedOps`) are evaluated
+once, in stages, each by its own system. Every system of a block (each stage's and the last
+one's, with the Multiplexer in front of each and a Demultiplexer behind the last) sits in the
+block's one Diagram, not in a Diagram of its own: each level of nesting is more ports whose
+caches Drake invalidates at every change of state and time, and one level fewer made an
+evaluation of the fig3 diagram about 11 % cheaper, its runs 9–18 % faster, the values the same
+bit for bit (README, Performance).
 
 A state starts at x(0) = x0 without any context set-up: the system's state is z = x − x0,
 whose default is 0, and the equation sees x = z + x0. A sampled state or a timed switch is held
@@ -138,7 +143,7 @@ def make_block(
     stages: list[tuple[np.ndarray, np.ndarray]] | None = None,
     constant: bool = True,
 ) -> Diagram:
-    """A Diagram with the block's named ports around its SymbolicVectorSystem(s).
+    """A Diagram with the block's named ports around its SymbolicVectorSystem(s), all in it.
 
     ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
     expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
@@ -151,48 +156,51 @@ def make_block(
     for k, (variables, exprs) in enumerate(stages or []):
         stage_inputs = Inputs()
         stage_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
-        stage = builder.AddSystem(
-            _symbolic_system(
-                f"{name}_stage{k}", stage_inputs, [("value", exprs)], time=time, constant=constant
-            )
-        )
-        _wire(builder, stage, inputs, earlier, exported)
-        earlier.append((f"stage{k}", variables, stage.GetOutputPort("value")))
-    final_inputs = Inputs()
-    final_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
-    final = builder.AddSystem(
-        _symbolic_system(
-            f"{name}_math",
-            final_inputs,
-            outputs,
-            state=state,
-            dynamics=dynamics,
+        ins, outs = _symbolic_system(
+            builder,
+            f"{name}_stage{k}",
+            stage_inputs,
+            [("value", exprs)],
             time=time,
             constant=constant,
         )
+        _wire(builder, ins, inputs, earlier, exported)
+        earlier.append((f"stage{k}", variables, outs["value"]))
+    final_inputs = Inputs()
+    final_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
+    ins, outs = _symbolic_system(
+        builder,
+        f"{name}_math",
+        final_inputs,
+        outputs,
+        state=state,
+        dynamics=dynamics,
+        time=time,
+        constant=constant,
     )
-    _wire(builder, final, inputs, earlier, exported)
+    _wire(builder, ins, inputs, earlier, exported)
     for port_name, targets in exported.items():
         builder.ExportInput(targets[0], port_name)
         for target in targets[1:]:
             builder.ConnectInput(port_name, target)
     for port_name, _ in outputs:
-        builder.ExportOutput(final.GetOutputPort(port_name), port_name)
+        builder.ExportOutput(outs[port_name], port_name)
     diagram = builder.Build()
     diagram.set_name(name)
     return diagram
 
 
 def _wire(
-    builder: DiagramBuilder, system: Diagram, inputs: Inputs, earlier: list, exported: dict
+    builder: DiagramBuilder, ins: dict, inputs: Inputs, earlier: list, exported: dict
 ) -> None:
     for port_name, _ in inputs.ports:
-        exported[port_name].append(system.GetInputPort(port_name))
+        exported[port_name].append(ins[port_name])
     for port_name, _, source in earlier:
-        builder.Connect(source, system.GetInputPort(port_name))
+        builder.Connect(source, ins[port_name])
 
 
 def _symbolic_system(
+    builder: DiagramBuilder,
     name: str,
     inputs: Inputs,
     outputs: list[tuple[str, np.ndarray]],
@@ -201,8 +209,9 @@ def _symbolic_system(
     dynamics: np.ndarray | None = None,
     time: sym.Variable | None = None,
     constant: bool = True,
-) -> Diagram:
-    """One SymbolicVectorSystem with a Multiplexer and a Demultiplexer for named ports."""
+) -> tuple[dict, dict]:
+    """One SymbolicVectorSystem, with a Multiplexer and a Demultiplexer for named ports, added
+    to ``builder``; returns its input ports and output ports by name."""
     input_vars = (
         np.concatenate([v for _, v in inputs.ports]) if inputs.ports else np.zeros(0, dtype=object)
     )
@@ -224,27 +233,24 @@ def _symbolic_system(
         kwargs["input"] = input_vars
     system = SymbolicVectorSystem(output=output_exprs, **kwargs)
     system.set_name(name)
-
-    builder = DiagramBuilder()
     builder.AddSystem(system)
+    ins, outs = {}, {}
     sizes = [len(v) for _, v in inputs.ports]
     if len(sizes) == 1:
-        builder.ExportInput(system.get_input_port(), inputs.ports[0][0])
+        ins[inputs.ports[0][0]] = system.get_input_port()
     elif len(sizes) > 1:
         mux = builder.AddSystem(Multiplexer(input_sizes=sizes))
         mux.set_name(f"{name}_inputs")
         builder.Connect(mux.get_output_port(0), system.get_input_port())
         for k, (port_name, _) in enumerate(inputs.ports):
-            builder.ExportInput(mux.get_input_port(k), port_name)
+            ins[port_name] = mux.get_input_port(k)
     out_sizes = [np.asarray(e, dtype=object).size for _, e in outputs]
     if len(out_sizes) == 1:
-        builder.ExportOutput(system.get_output_port(), outputs[0][0])
+        outs[outputs[0][0]] = system.get_output_port()
     else:
         demux = builder.AddSystem(Demultiplexer(output_ports_sizes=out_sizes))
         demux.set_name(f"{name}_outputs")
         builder.Connect(system.get_output_port(), demux.get_input_port(0))
         for k, (port_name, _) in enumerate(outputs):
-            builder.ExportOutput(demux.get_output_port(k), port_name)
-    diagram = builder.Build()
-    diagram.set_name(name)
-    return diagram
+            outs[port_name] = demux.get_output_port(k)
+    return ins, outs
