@@ -89,7 +89,9 @@ def _symbolic_system_of(block: Block, continuous: bool) -> Diagram:
         step = rate if state.difference else x + state.period * rate
         z_next = (state.post_update(ops, step) if state.post_update else step) - x0
         hold = ZeroOrderHold(state.period, x0.size, offset_sec=0.0)
-    update = make_block(
+    builder = DiagramBuilder()
+    update_targets, update_outs = _add_block(
+        builder,
         f"{name}_update",
         next_inputs,
         [("next", np.asarray(z_next))],
@@ -100,7 +102,8 @@ def _symbolic_system_of(block: Block, continuous: bool) -> Diagram:
     out_inputs = Inputs()
     out_inputs.ports = held.ports + (inputs.ports if outs else [])
     outputs = [*_ordered(block, outs), (state.port, x)]
-    readout = make_block(
+    readout_targets, readout_outs = _add_block(
+        builder,
         f"{name}_state",
         out_inputs,
         outputs,
@@ -108,21 +111,17 @@ def _symbolic_system_of(block: Block, continuous: bool) -> Diagram:
         stages=stages if outs else None,
         constant=continuous,
     )
-    builder = DiagramBuilder()
-    builder.AddSystem(update)
-    builder.AddSystem(readout)
     builder.AddSystem(hold)
     hold.set_name(f"{name}_hold")
-    builder.Connect(update.GetOutputPort("next"), hold.get_input_port())
-    builder.Connect(hold.get_output_port(), update.GetInputPort(f"{name}_held"))
-    builder.Connect(hold.get_output_port(), readout.GetInputPort(f"{name}_held"))
-    for port_name, _ in inputs.ports:
-        targets = [s for s in (update, readout) if s.HasInputPort(port_name)]
-        builder.ExportInput(targets[0].GetInputPort(port_name), port_name)
-        for target in targets[1:]:
-            builder.ConnectInput(port_name, target.GetInputPort(port_name))
-    for port_name, _ in outputs:
-        builder.ExportOutput(readout.GetOutputPort(port_name), port_name)
+    builder.Connect(update_outs["next"], hold.get_input_port())
+    held_name = f"{name}_held"
+    for port in update_targets.pop(held_name) + readout_targets.pop(held_name):
+        builder.Connect(hold.get_output_port(), port)
+    targets = {
+        port_name: update_targets.get(port_name, []) + readout_targets.get(port_name, [])
+        for port_name, _ in inputs.ports
+    }
+    _export(builder, targets, readout_outs)
     diagram = builder.Build()
     diagram.set_name(name)
     return diagram
@@ -151,6 +150,37 @@ def make_block(
     without state gets a constant one when ``constant`` (a diagram with continuous state).
     """
     builder = DiagramBuilder()
+    targets, outs = _add_block(
+        builder,
+        name,
+        inputs,
+        outputs,
+        state=state,
+        dynamics=dynamics,
+        time=time,
+        stages=stages,
+        constant=constant,
+    )
+    _export(builder, targets, outs)
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
+def _add_block(
+    builder: DiagramBuilder,
+    name: str,
+    inputs: Inputs,
+    outputs: list[tuple[str, np.ndarray]],
+    *,
+    state: np.ndarray | None = None,
+    dynamics: np.ndarray | None = None,
+    time: sym.Variable | None = None,
+    stages: list[tuple[np.ndarray, np.ndarray]] | None = None,
+    constant: bool = True,
+) -> tuple[dict[str, list], dict]:
+    """The systems of :func:`make_block` added to ``builder``; returns, by port name, the
+    input ports each of its inputs feeds and its output ports."""
     exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
     earlier: list[tuple[str, np.ndarray, object]] = []  # (port name, variables, source port)
     for k, (variables, exprs) in enumerate(stages or []):
@@ -179,15 +209,17 @@ def make_block(
         constant=constant,
     )
     _wire(builder, ins, inputs, earlier, exported)
-    for port_name, targets in exported.items():
-        builder.ExportInput(targets[0], port_name)
-        for target in targets[1:]:
-            builder.ConnectInput(port_name, target)
-    for port_name, _ in outputs:
-        builder.ExportOutput(outs[port_name], port_name)
-    diagram = builder.Build()
-    diagram.set_name(name)
-    return diagram
+    return exported, {port_name: outs[port_name] for port_name, _ in outputs}
+
+
+def _export(builder: DiagramBuilder, targets: dict[str, list], outputs: dict) -> None:
+    """Each input by its name (one exported port feeding all its targets), each output."""
+    for port_name, ports in targets.items():
+        builder.ExportInput(ports[0], port_name)
+        for port in ports[1:]:
+            builder.ConnectInput(port_name, port)
+    for port_name, port in outputs.items():
+        builder.ExportOutput(port, port_name)
 
 
 def _wire(
