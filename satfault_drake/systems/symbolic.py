@@ -22,6 +22,8 @@ block makes with a periodic discrete event.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pydrake.symbolic as sym
 from pydrake.systems.framework import Diagram, DiagramBuilder
@@ -132,36 +134,12 @@ def _ordered(block: Block, outs: dict) -> list[tuple[str, np.ndarray]]:
 
 
 def make_block(
-    name: str,
-    inputs: Inputs,
-    outputs: list[tuple[str, np.ndarray]],
-    *,
-    state: np.ndarray | None = None,
-    dynamics: np.ndarray | None = None,
-    time: sym.Variable | None = None,
-    stages: list[tuple[np.ndarray, np.ndarray]] | None = None,
-    constant: bool = True,
+    name: str, inputs: Inputs, outputs: list[tuple[str, np.ndarray]], **options: Any
 ) -> Diagram:
-    """A Diagram with the block's named ports around its SymbolicVectorSystem(s), all in it.
-
-    ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
-    expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
-    order, each by its own system fed by the block's inputs and the earlier stages. A system
-    without state gets a constant one when ``constant`` (a diagram with continuous state).
-    """
+    """A Diagram with the block's named ports around its SymbolicVectorSystem(s), all in it
+    (``options``: those of :func:`_add_block`)."""
     builder = DiagramBuilder()
-    targets, outs = _add_block(
-        builder,
-        name,
-        inputs,
-        outputs,
-        state=state,
-        dynamics=dynamics,
-        time=time,
-        stages=stages,
-        constant=constant,
-    )
-    _export(builder, targets, outs)
+    _export(builder, *_add_block(builder, name, inputs, outputs, **options))
     diagram = builder.Build()
     diagram.set_name(name)
     return diagram
@@ -179,8 +157,14 @@ def _add_block(
     stages: list[tuple[np.ndarray, np.ndarray]] | None = None,
     constant: bool = True,
 ) -> tuple[dict[str, list], dict]:
-    """The systems of :func:`make_block` added to ``builder``; returns, by port name, the
-    input ports each of its inputs feeds and its output ports."""
+    """The block's SymbolicVectorSystem(s) added to ``builder``; returns, by port name, the
+    input ports each of its inputs feeds and its output ports.
+
+    ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
+    expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
+    order, each by its own system fed by the block's inputs and the earlier stages. A system
+    without state gets a constant one when ``constant`` (a diagram with continuous state).
+    """
     exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
     earlier: list[tuple[str, np.ndarray, object]] = []  # (port name, variables, source port)
     for k, (variables, exprs) in enumerate(stages or []):
