@@ -72,6 +72,7 @@ from satfault_drake.systems import (
     task_space_reference,
 )
 from satfault_drake.systems.block import Block, State, sample_period
+from satfault_drake.systems.compiled import CompiledSystem
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
 from satfault_drake.systems.fused import Readout, fused_system
@@ -135,6 +136,9 @@ class BuiltDiagram:
     # alone (the run guard's)
     readout: Readout | None = None
     jacobian: Readout | None = None
+    # backend compiled, a continuous controller: the system computed in Python at every
+    # derivative evaluation (simulate.py's run guard counts evaluations there)
+    loop: CompiledSystem | None = None
 
 
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
@@ -182,7 +186,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     continuous = scenario.robot.plant_time_step == 0 or any(
         isinstance(b.state, State) and b.state.period is None for b in (*declared, monitor)
     )
-    readout = jacobian = None
+    readout = jacobian = loop = None
     if backend in FUSED_BACKENDS:  # one system for the controller and the monitor (the actuator
         # apart when a hold feeds it), wired by the same port names as the blocks
         held = period is not None and scenario.robot.plant_time_step != period
@@ -192,7 +196,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         controller = fused_system(
             fused, law.sources, period, continuous, LOG_SIGNALS, backend == "compiled"
         )
-        readout, jacobian = controller.readout, controller.jacobian
+        readout, jacobian, loop = controller.readout, controller.jacobian, controller.loop
         system = builder.AddSystem(controller.system)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system
         owners.update({b.name: system for b in fused})
@@ -282,6 +286,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         build_s=time.perf_counter() - start,
         readout=readout,
         jacobian=jacobian,
+        loop=loop,
     )
 
 

@@ -508,6 +508,8 @@ class LimitsConfig:
     # A run stops as `stalled` when its integrator takes stall_steps steps in a row, each
     # shorter than stall_step_size [s] (a stiff or stuck run); stall_step_size = 0 never does.
     # The floor is also kept at most 1/100 of simulator.max_step_size and time_model.period.
+    # The steps are counted in windows of stall_steps (and a few more), so a stall is seen
+    # within twice stall_steps steps.
     stall_step_size: float = 1.0e-5
     stall_steps: int = 5000
     # Smallest step [s] the integrator's error control may take; a run that needs a smaller

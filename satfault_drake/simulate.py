@@ -155,12 +155,9 @@ def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]
     return {name: out[name] for name in ("t", *LOG_SIGNALS)}
 
 
-def _integrator_stats(simulator: Simulator) -> dict[str, Any]:
-    integrator = simulator.get_integrator()
-    stats = {
-        "num_steps_taken": simulator.get_num_steps_taken(),
-        "num_discrete_updates": simulator.get_num_discrete_updates(),
-        "num_publishes": simulator.get_num_publishes(),
+def _integrator_counts(integrator: Any) -> dict[str, float]:
+    """The integrator's statistics since it was initialized or its statistics were reset."""
+    return {
         "num_derivative_evaluations": integrator.get_num_derivative_evaluations(),
         "num_integrator_steps": integrator.get_num_steps_taken(),
         "num_step_shrinkages_from_error_control": (
@@ -168,8 +165,30 @@ def _integrator_stats(simulator: Simulator) -> dict[str, Any]:
         ),
         "num_substep_failures": integrator.get_num_substep_failures(),
         "largest_step_size": integrator.get_largest_step_size_taken(),
+        "smallest_adapted_step_size": integrator.get_smallest_adapted_step_size_taken(),
     }
-    stats["smallest_adapted_step_size"] = integrator.get_smallest_adapted_step_size_taken()
+
+
+def _merged(a: dict[str, float], b: dict[str, float]) -> dict[str, float]:
+    """Two stretches' integrator statistics as one: the counts add, the step sizes' extremes
+    are the extremes (NaN where a stretch took no step)."""
+    out = {k: a[k] + b[k] for k in a if k.startswith("num_")}
+    out["largest_step_size"] = float(np.fmax(a["largest_step_size"], b["largest_step_size"]))
+    out["smallest_adapted_step_size"] = float(
+        np.fmin(a["smallest_adapted_step_size"], b["smallest_adapted_step_size"])
+    )
+    return out
+
+
+def _integrator_stats(simulator: Simulator, earlier: dict[str, float]) -> dict[str, Any]:
+    """The run's statistics; ``earlier``: the integrator's before the run guard last reset
+    them (the guard's stall windows)."""
+    stats: dict[str, Any] = {
+        "num_steps_taken": simulator.get_num_steps_taken(),
+        "num_discrete_updates": simulator.get_num_discrete_updates(),
+        "num_publishes": simulator.get_num_publishes(),
+    }
+    stats |= _merged(earlier, _integrator_counts(simulator.get_integrator()))
     # JSON has no NaN or inf: statistics that do not apply (no continuous state) are null.
     return {k: (v if math.isfinite(v) else None) for k, v in stats.items()}
 
@@ -210,44 +229,49 @@ def run_simulation(
     bar = _progress_bar(duration) if progress else None
     guard = _RunGuard(built, context)
 
-    # Made once, not at every step (the monitor runs after each step: README, Performance).
-    succeeded, check = EventStatus.Succeeded(), guard.check
+    # The run advances one log period at a time, the guard's full check between (on the
+    # state of a step's end). Within a period it watches the steps' lengths and the wall
+    # clock: through the compiled loop's own Python call, once every TICK_EVALUATIONS
+    # evaluations (no per-step monitor: it cost 5-7 % of the law-(6) run), or else through a
+    # monitor after each step. A sampled loop on a discrete plant needs neither: nothing is
+    # integrated, so a period is a bounded number of samples.
+    succeeded, check = EventStatus.Succeeded(), guard.check  # (made once, not at every step)
 
     def monitor(root_context: Any) -> EventStatus:
         stop = check(root_context)
         if stop is not None:
             return EventStatus.ReachedTermination(built.diagram, stop)
-        if bar is not None:
-            bar.update(root_context.get_time())
         return succeeded
 
-    # Nothing integrated (a sampled loop on a discrete plant): every step is an event and none
-    # can stall, so the guard checks between advances of one log period instead of after each
-    # step (no Python call per sample).
-    chunked = context.num_continuous_states() == 0
-    if not chunked:
+    loop = built.loop
+    if loop is not None:
+        loop.set_tick(guard.tick, TICK_EVALUATIONS)
+    elif context.num_continuous_states() > 0:
         simulator.set_monitor(monitor)
-    guard.start()
+    guard.start(simulator.get_integrator())
     start = time.perf_counter()
     with runtime_warnings() as numeric:  # numpy's overflow etc.: once in the summary, not stderr
         try:
             simulator.Initialize()
-            if chunked:
-                k = 0
-                while guard.status == "completed" and context.get_time() < duration:
-                    k += 1
-                    simulator.AdvanceTo(min(k * scenario.log_period, duration))
+            k = 0
+            while guard.status == "completed" and context.get_time() < duration:
+                k += 1
+                simulator.AdvanceTo(min(k * scenario.log_period, duration))
+                if guard.status == "completed":  # (not after the monitor's stop)
                     guard.check_all(context)
-                    if bar is not None:
-                        bar.update(context.get_time())
-            else:
-                simulator.AdvanceTo(duration)
-            if guard.status == "completed":  # the steps since the last full check
-                guard.check_all(context)
+                if bar is not None:
+                    bar.update(context.get_time())
+        except RunStopError:  # the guard's tick (its status and reason are set)
+            pass
         except KeyboardInterrupt:
             guard.status, guard.reason = "interrupted", "interrupted by the user"
         except Exception as e:  # the integrator's, or a block's (e.g. a singular matrix)
             guard.fail(e, context.get_time())
+        finally:  # (the integrator held by the guard held by the monitor held by the
+            # simulator: a cycle through C++ that Python's collector cannot see)
+            guard.finish()
+            if loop is not None:
+                loop.set_tick(None)
         status, reason = guard.status, guard.reason
         if bar is not None:
             bar.close()
@@ -267,7 +291,7 @@ def run_simulation(
         "realtime_factor": float(context.get_time()) / wall_s if wall_s > 0 else math.inf,
         "integrator": scenario.simulator.integration_scheme,
         "accuracy": scenario.simulator.accuracy,
-        "stats": _integrator_stats(simulator),
+        "stats": _integrator_stats(simulator, guard.earlier_stats),
         "max_jacobian_condition": guard.max_condition,
         "warnings": list(warnings),
         "runtime_warnings": numeric,
@@ -382,21 +406,39 @@ def wall_time_cap(scenario: Scenario) -> float:
     return 60.0 + lim.wall_time_per_second * scenario.duration
 
 
-# The run guard's full check runs at least once per this many steps (and per log period).
+# Within a log period, the run guard's monitor checks every this many steps ...
 FULL_CHECK_STEPS = 100
+# ... or its tick (the compiled loop's call) the steps' lengths and the clock every this many
+# evaluations (an RK3 step takes three or more).
+TICK_EVALUATIONS = 256
+
+
+class RunStopError(Exception):
+    """Raised by the run guard's tick, inside an evaluation, to end the run (its status and
+    reason are the guard's)."""
 
 
 class _RunGuard:
-    """Watches a run after every step; says why it must stop (or None).
+    """Watches a run; says why it must stop (or None).
 
-    Checked at every step: the step's length (a run whose steps stay below the floor is
-    stalled). Checked once per log period of simulated time, and at least every
-    :data:`FULL_CHECK_STEPS` steps (and once more at the end): non-finite values of the plant's
-    and the diagram's state, the bound of ``scenario.limits`` on |q̇|, the estimates Θ̂, ξ and
-    δ̂ read from their blocks' output ports (so the check is the same for every backend and
-    both time models), the Jacobian's condition number (the reference block's cached J, or the
-    fused controller's readout), and the wall clock. A per-step check of all of it cost 13-19 %
-    of a run's wall time (README, Performance).
+    The full check (:meth:`check_all`) runs after each log period of simulated time (the run
+    advances one period at a time): non-finite values of the plant's and the diagram's state,
+    the bound of ``scenario.limits`` on |q̇|, the estimates Θ̂, ξ and δ̂ read from their blocks'
+    output ports (so the check is the same for every backend and both time models), the
+    Jacobian's condition number (the reference block's cached J, or the fused controller's
+    readout), and the wall clock. Within a period, the stall (the steps' lengths) and the wall
+    clock are watched by :meth:`check`, a monitor after each step that acts every
+    :data:`FULL_CHECK_STEPS` steps and then runs the full check too, or, where the compiled
+    loop calls Python at every evaluation anyway, by :meth:`tick` from that call every
+    :data:`TICK_EVALUATIONS` evaluations (it reads no state: an evaluation's is a stage's, not
+    a step's end). A per-step check of all of it cost 13-19 % of a run's wall time, a monitor
+    that does nothing 5 % of the law-(6) run (README, Performance).
+
+    A run is stalled when ``limits.stall_steps`` steps in a row were all shorter than the
+    floor (``limits.stall_step_size``, at most 1 % of the largest step and of the sample
+    period): the steps are counted in windows of at least that many (the integrator's
+    statistics, reset at each window's end and summed into the run's), each window's largest
+    step compared with the floor, so a stall is seen within twice ``stall_steps`` steps.
     """
 
     def __init__(self, built: BuiltDiagram, root_context: Any) -> None:
@@ -449,8 +491,7 @@ class _RunGuard:
             ref: Any = built.owners["task_space_reference"]
             J_port, ref_context = ref.GetOutputPort("J"), ref.GetMyContextFromRoot(root_context)
             self._J = lambda t: J_port.Eval(ref_context)
-        self._next_full, self._steps = -math.inf, 0
-        self._period = built.scenario.log_period
+        self._steps = 0  # the monitor's, since its last check
         self._deadline = math.inf
         self._cap = wall_time_cap(built.scenario)
         sampled = built.scenario.time_model.kind != "continuous"
@@ -459,21 +500,40 @@ class _RunGuard:
             0.01 * built.scenario.simulator.max_step_size,
             0.01 * built.scenario.time_model.period if sampled else math.inf,
         )
-        self._t_prev, self._short_steps = -math.inf, 0
+        self._integrator: Any = None
+        # the integrator's statistics before its last reset (the stall's windows)
+        self.earlier_stats: dict[str, float] = {}
 
-    def start(self) -> None:
+    def start(self, integrator: Any) -> None:
+        """Starts the wall clock and the stall's first window (the integrator's steps)."""
         self._deadline = time.perf_counter() + self._cap
+        self._integrator = integrator
+        self.earlier_stats = {  # none yet: no count, no step
+            k: math.nan if k.endswith("_size") else 0 for k in _integrator_counts(integrator)
+        }
 
-    def _stalled(self) -> str:
-        """Stops a run whose steps stayed below the floor for limits.stall_steps steps in a
-        row (counted by :meth:`check`)."""
-        return self._stop(
-            "stalled",
-            f"{self._lim.stall_steps} integrator steps in a row shorter than "
-            f"{self._stall_floor:.3g} s (limits.stall_step_size): a stiff or stuck run; "
-            "hint: lower the gains, or raise limits.stall_steps or set limits.stall_step_size "
-            "= 0 to let it go on",
-        )
+    def finish(self) -> None:
+        """Lets go of the integrator (the statistics stay in ``earlier_stats``)."""
+        self._integrator = None
+
+    def _stalled(self) -> str | None:
+        """Stops a run whose window of at least limits.stall_steps steps took none as long as
+        the floor; otherwise starts the next window once this one is full. A window is the
+        integrator's statistics since their last reset, so its largest step is Drake's."""
+        integrator = self._integrator
+        n = integrator.get_num_steps_taken()
+        if n < self._lim.stall_steps:
+            return None
+        if integrator.get_largest_step_size_taken() < self._stall_floor:
+            return self._stop(
+                "stalled",
+                f"{n} integrator steps in a row shorter than {self._stall_floor:.3g} s "
+                "(limits.stall_step_size): a stiff or stuck run; hint: lower the gains, or "
+                "raise limits.stall_steps or set limits.stall_step_size = 0 to let it go on",
+            )
+        self.earlier_stats = _merged(self.earlier_stats, _integrator_counts(integrator))
+        integrator.ResetStatistics()
+        return None
 
     def _stop(self, status: str, reason: str) -> str:
         self.status, self.reason = status, reason
@@ -491,24 +551,25 @@ class _RunGuard:
             self._stop("failed", f"{type(error).__name__} at t = {t:.6g} s: {first}")
 
     def check(self, root_context: Any) -> str | None:
-        t = root_context.get_time()
-        # the stall's count, written out here (the check runs after every step)
-        if t - self._t_prev < self._stall_floor:
-            self._short_steps += 1
-            if self._short_steps >= self._lim.stall_steps:
-                return self._stalled()
-        else:
-            self._short_steps = 0
-        self._t_prev = t
+        """The monitor's, after each step: every FULL_CHECK_STEPS steps, the stall's window
+        and the full check."""
         self._steps += 1
-        if t < self._next_full and self._steps < FULL_CHECK_STEPS:
+        if self._steps < FULL_CHECK_STEPS:
             return None
-        return self.check_all(root_context)
+        self._steps = 0
+        stop = self._stalled()
+        return stop if stop is not None else self.check_all(root_context)
+
+    def tick(self) -> None:
+        """The compiled loop's, every TICK_EVALUATIONS evaluations: the stall's window and the
+        wall clock; raises :class:`RunStopError` to end the run."""
+        stop = self._stalled() or self._clock()
+        if stop is not None:
+            raise RunStopError(stop)
 
     def check_all(self, root_context: Any) -> str | None:
         """Every check but the stall's (see the class docstring)."""
         t = root_context.get_time()
-        self._steps, self._next_full = 0, t + self._period
         state = root_context.get_continuous_state_vector().CopyToVector()
         if not (np.abs(state) <= self._bound).all():
             return self._diagnose(state)
@@ -530,8 +591,10 @@ class _RunGuard:
                     f"{limit:g}",
                 )
         stop = self._check_condition(t)
-        if stop is not None:
-            return stop
+        return stop if stop is not None else self._clock()
+
+    def _clock(self) -> str | None:
+        """Stops a run over its wall-clock budget."""
         if time.perf_counter() > self._deadline:
             if math.isfinite(self._lim.max_wall_time):
                 why = f"limits.max_wall_time = {self._lim.max_wall_time:g} s reached"

@@ -14,6 +14,7 @@ import sys
 import numpy as np
 import pytest
 from conftest import satfault, scenario_path
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 
 from satfault_drake import reference_sim
 from satfault_drake.bench import DIAGRAM_MEMORY_BOUND_MB
@@ -327,3 +328,81 @@ def test_an_early_fault_onset_adds_one_discrete_update_not_one_per_onset_period(
     result = run_simulation(scenario, warnings=[])
     assert result.summary["status"] == "completed"
     assert result.summary["stats"]["num_discrete_updates"] == 1  # the flag, at t = onset
+
+
+# The run guard within a log period: a monitor after each step (the symbolic and python
+# backends, a sampled loop on a continuous plant) or the compiled loop's own call, every
+# TICK_EVALUATIONS evaluations (no monitor).
+
+
+class _RecordingSimulator(Simulator):
+    monitors: list = []  # the monitors set, by every instance
+
+    def set_monitor(self, monitor):
+        _RecordingSimulator.monitors.append(monitor)
+        super().set_monitor(monitor)
+
+
+@pytest.mark.parametrize("backend", ["symbolic", "compiled"])
+def test_a_stiff_run_is_stalled_within_a_log_period_with_or_without_a_monitor(monkeypatch, backend):
+    import importlib
+
+    simulate = importlib.import_module("satfault_drake.simulate")  # (the package's function)
+    _RecordingSimulator.monitors = []
+    monkeypatch.setattr(simulate, "Simulator", _RecordingSimulator)
+    over = {"backend": backend, "duration": 2.0, "log_period": 2.0}  # one period: 2 s
+    over |= {"controller.gains.K_s": [1e6, 1e6], "limits.stall_steps": 2000}
+    result = run_simulation(load_scenario(FIG3, overrides=over), warnings=[])
+    assert result.summary["status"] == "stalled", result.summary["reason"]
+    assert result.summary["t_end"] < 0.1
+    steps = result.summary["stats"]["num_integrator_steps"]
+    assert 2000 <= steps <= 2 * 2000 + simulate.TICK_EVALUATIONS  # within two windows
+    assert len(_RecordingSimulator.monitors) == (backend != "compiled")
+
+
+@pytest.mark.parametrize("backend", ["symbolic", "compiled"])
+def test_the_wall_clock_is_watched_within_a_log_period(backend):
+    over = {"backend": backend, "duration": 30.0, "log_period": 30.0}  # one period: 30 s
+    over |= {"limits.max_wall_time": 0.3}
+    result = run_simulation(load_scenario(FIG3, overrides=over), warnings=[])
+    assert result.summary["status"] == "wall_clock_limit"
+    assert 0 < result.summary["t_end"] < 30.0
+    assert result.summary["wall_s"] < 5.0
+
+
+@pytest.mark.parametrize("backend", ["symbolic", "compiled"])
+def test_steps_below_the_floor_with_longer_ones_between_are_not_a_stall(backend):
+    # The ideal law's first 0.05 s: about 5 100 steps averaging below 1e-5 s (torques of
+    # 1e3 N·m), some longer than 1e-5 s; a stall is a run of stall_steps, each shorter.
+    over = {"backend": backend, "duration": 0.3}
+    result = run_simulation(load_scenario(scenario_path("ideal"), overrides=over), warnings=[])
+    assert result.summary["status"] == "completed", result.summary["reason"]
+    assert result.summary["stats"]["num_integrator_steps"] > 5000  # windows were closed
+
+
+def test_the_runs_integrator_statistics_are_the_whole_runs_across_the_guards_windows():
+    # The guard resets the integrator's statistics at each stall window's end (its largest
+    # step is the window's); the summary adds them up: the same as a bare simulation's.
+    scenario = load_scenario(
+        scenario_path("fig1_law6_saturation"), overrides={"backend": "compiled", "duration": 1}
+    )
+    built = build_diagram(scenario)
+    stats = run_simulation(scenario, built=built, warnings=[]).summary["stats"]
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    context = simulator.get_mutable_context()
+    plant_context = built.plant.GetMyMutableContextFromRoot(context)
+    built.plant.SetPositions(plant_context, np.asarray(scenario.initial.q))
+    built.plant.SetVelocities(plant_context, np.asarray(scenario.initial.v))
+    simulator.AdvanceTo(scenario.duration)  # no guard (its tick was taken off the loop)
+    integrator = simulator.get_integrator()
+    assert stats["num_integrator_steps"] > 2 * scenario.limits.stall_steps  # two windows
+    assert stats["num_integrator_steps"] == integrator.get_num_steps_taken()
+    assert stats["num_derivative_evaluations"] == integrator.get_num_derivative_evaluations()
+    assert stats["num_step_shrinkages_from_error_control"] == (
+        integrator.get_num_step_shrinkages_from_error_control()
+    )
+    assert stats["largest_step_size"] == integrator.get_largest_step_size_taken()
+    assert stats["smallest_adapted_step_size"] == (
+        integrator.get_smallest_adapted_step_size_taken()
+    )

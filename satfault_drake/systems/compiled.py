@@ -432,9 +432,27 @@ class CompiledSystem(LeafSystem):
             "y0", outputs, self._calc, prerequisites_of_calc=tickets
         )
 
+        self.set_tick(None)
+
     def set_kernel(self, kernel: Callable) -> None:
         self._kernel = kernel
+
+    def set_tick(self, tick: Callable[[], None] | None, every: int = 1) -> None:
+        """Calls ``tick`` after every ``every`` evaluations of the output (None: never). The
+        run guard's clock where this system is evaluated at every derivative evaluation: a
+        count here costs less than a monitor after every step (simulate.py)."""
+        self._tick = tick or _no_tick
+        self._every = every if tick else 1 << 62
+        self._countdown = self._every
 
     def _calc(self, context: Context, output: BasicVector) -> None:
         self._kernel(self._u_port.Eval(context), context.get_time(), self._y)
         output.SetFromVector(self._y)
+        self._countdown -= 1
+        if not self._countdown:
+            self._countdown = self._every
+            self._tick()
+
+
+def _no_tick() -> None:
+    pass

@@ -191,6 +191,9 @@ class FusedController:
     system: Diagram
     readout: Readout
     jacobian: Readout | None
+    # compiled, continuous: the one system computed in Python at every derivative evaluation
+    # (the run guard counts evaluations there instead of running a monitor after every step)
+    loop: compiled.CompiledSystem | None = None
 
 
 class FusedOps(StagedOps):
@@ -231,6 +234,7 @@ class _Fusion:
         self.attach: list[Callable[[compiled.Library], None]] = []  # gives each its function
         # compiled: the functions called in the loop (name, inputs, outputs)
         self.entry_points: list[tuple[str, int, int]] = []
+        self.loop: compiled.CompiledSystem | None = None  # compiled: the loop's system
         self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
         self.inputs: dict[str, np.ndarray] = {}  # external input port -> its variables
@@ -399,7 +403,8 @@ class _Fusion:
             library = compiled.compile_library("\n".join(self.sources_c), self.entry_points)
             for attach in self.attach:
                 attach(library)
-        return FusedController(diagram, readout, jacobian)
+        loop = self.loop if not sampled else None  # (sampled: evaluated once per sample)
+        return FusedController(diagram, readout, jacobian, loop)
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
@@ -531,6 +536,7 @@ class _Fusion:
         )
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
+        self.loop = system
         return system.get_output_port()
 
     def _outputs(self) -> list[tuple[str, np.ndarray]]:
