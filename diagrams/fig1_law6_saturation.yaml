@@ -48,7 +48,11 @@ time_model:
 simulator:
   integration_scheme: runge_kutta3
   accuracy: 1.0e-07
-  max_step_size: 0.01
+  # Once Θ̂ winds up, the loop's largest eigenvalue is about -2.4e4 /s (on q̇), and RK3 is
+  # stable for steps up to about 2.5/2.4e4 = 1.05e-4 s: capped there, the steps stop growing
+  # past it to be rejected. Over the 30 s: 952 437 evaluations instead of 991 422, and
+  # max|Δq| against accuracy 1e-10 3.8e-7 instead of 7.4e-7 rad (README, Performance).
+  max_step_size: 1.0e-4
   use_error_control: true
 duration: 30.0
 log_period: 0.01

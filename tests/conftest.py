@@ -81,19 +81,37 @@ class _StoredRun:
         self.summary = summary
 
 
+def _has_compiler() -> bool:
+    from satfault_drake.systems.compiled import compiler
+
+    return compiler() is not None
+
+
+# The paper runs computed with another backend than the default. The law-(6) run (about
+# 950 000 evaluations: stiff once Θ̂ has wound up) takes about 105 s of the suite on the
+# default (symbolic) backend and about 25 s compiled, where a C compiler is found. The
+# compiled loop is held to the default backend's log by tests/test_fused.py and
+# tests/test_compiled.py and to the goldens by both; tests/test_golden.py checks this 30 s
+# run against the golden and the default backend's first seconds as well, and
+# `satfault golden fig1_law6_saturation` the default backend's whole run.
+PAPER_RUN_BACKEND = {SLOWEST_RUN: "compiled"} if _has_compiler() else {}
+
+
 @functools.cache
 def paper_run(name: str) -> _StoredRun:
-    """The Drake run of a paper scenario, computed once per test session (across workers)."""
+    """The Drake run of a paper scenario, computed once per test session (across workers),
+    with the default backend or that of PAPER_RUN_BACKEND."""
     import json
 
     from satfault_drake.simulate import load_log, run_simulation, write_run
 
     assert _SHARED is not None
     out = _SHARED / name
+    over = {"backend": PAPER_RUN_BACKEND[name]} if name in PAPER_RUN_BACKEND else {}
     with open(_SHARED / f"{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (out / "summary.json").is_file():
-            write_run(run_simulation(load_scenario(scenario_path(name))), out)
+            write_run(run_simulation(load_scenario(scenario_path(name), overrides=over)), out)
     return _StoredRun(load_log(out), json.loads((out / "summary.json").read_text()))
 
 

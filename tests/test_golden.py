@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import DIAGRAMS, ROOT, paper_run
+from conftest import DIAGRAMS, PAPER_RUN_BACKEND, ROOT, paper_run
 
 from satfault_drake import golden, load_scenario
 from satfault_drake.simulate import run_simulation
@@ -30,6 +30,9 @@ SHORT_S = {
     "touch_law2_hardware": 3.0,
     "touch_proposed_hardware": 3.0,
 }
+# The paper runs the suite computes with another backend (conftest.PAPER_RUN_BACKEND): their
+# 30 s against the golden, and the default backend's first seconds too.
+DEFAULT_BACKEND_S = 5.0
 
 
 def test_every_scenario_has_a_golden_and_they_are_small():
@@ -44,16 +47,17 @@ def test_every_scenario_has_a_golden_and_they_are_small():
 @pytest.mark.parametrize("name", NAMES)
 def test_run_matches_its_golden(name):
     reference = golden.load_golden(name, GOLDEN)
-    if name in SHORT_S:
-        duration = SHORT_S[name]
+    if name in SHORT_S or name in PAPER_RUN_BACKEND:
+        duration = SHORT_S.get(name, DEFAULT_BACKEND_S)
         scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides={"duration": duration})
-        log = run_simulation(scenario).log
+        assert scenario.backend == "symbolic"
         stop = int(np.searchsorted(reference["t"], duration + 1e-9))
-        reference = {k: v[:stop] for k, v in reference.items()}
-    else:
-        log = paper_run(name).log
-    passed, report = golden.check_golden(name, log, reference)
-    assert passed, report
+        short = {k: v[:stop] for k, v in reference.items()}
+        passed, report = golden.check_golden(name, run_simulation(scenario).log, short)
+        assert passed, report
+    if name not in SHORT_S:
+        passed, report = golden.check_golden(name, paper_run(name).log, reference)
+        assert passed, report
 
 
 def test_a_small_change_in_a_block_fails_with_scenario_signal_and_time():
