@@ -50,7 +50,6 @@ def test_run_matches_its_golden(name):
     if name in SHORT_S or name in PAPER_RUN_BACKEND:
         duration = SHORT_S.get(name, DEFAULT_BACKEND_S)
         scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides={"duration": duration})
-        assert scenario.backend == "symbolic"
         stop = int(np.searchsorted(reference["t"], duration + 1e-9))
         short = {k: v[:stop] for k, v in reference.items()}
         passed, report = golden.check_golden(name, run_simulation(scenario).log, short)

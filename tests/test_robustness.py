@@ -110,9 +110,13 @@ def test_an_error_inside_a_block_ends_the_run_as_failed_with_the_log_kept():
 
 def test_an_integrator_that_cannot_proceed_is_reported(tmp_path):
     # Law (6) under saturation needs steps far below 1e-3 s once Θ̂ winds up; with that as the
-    # smallest step allowed, Drake's error-controlled integrator gives up.
+    # smallest step allowed (and the largest step raised above it: the scenario caps steps at
+    # 1e-4 s), Drake's error-controlled integrator gives up.
     proc, out = _stopped_run(
-        tmp_path, scenario_path("fig1_law6_saturation"), "limits.min_step_size=1e-3"
+        tmp_path,
+        scenario_path("fig1_law6_saturation"),
+        "simulator.max_step_size=0.01",
+        "limits.min_step_size=1e-3",
     )
     summary, _ = _check_stopped(proc, out, "integrator_failure")
     assert summary["reason"].startswith("the integrator could not proceed: ")
