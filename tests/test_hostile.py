@@ -260,11 +260,21 @@ def _handler_installed(pid: int, signum: int) -> bool:
     return False
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT])
-def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(tmp_path, signum):
+@pytest.mark.parametrize(
+    "signum, backend",
+    [
+        (signal.SIGTERM, "symbolic"),
+        (signal.SIGHUP, "symbolic"),
+        (signal.SIGINT, "symbolic"),
+        # no monitor: the signal is seen in the compiled loop's own Python call
+        (signal.SIGTERM, "compiled"),
+    ],
+)
+def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(tmp_path, signum, backend):
     out = tmp_path / "sig"
     cmd = [sys.executable, "-m", "satfault_drake.cli", "run", str(FIG3), "--out", str(out)]
-    proc = subprocess.Popen(cmd + ["--set", "duration=60"], stderr=subprocess.PIPE, text=True)
+    cmd += ["--set", f"backend={backend}", "--set", "duration=600"]
+    proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         while not _handler_installed(proc.pid, signal.SIGTERM):  # the run has started
@@ -279,7 +289,7 @@ def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(tmp_path, signum):
     assert proc.returncode == 3, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
-    assert 0 < summary["t_end"] < 60
+    assert 0 < summary["t_end"] < 600  # during the simulation
     assert (out / "log.npz").is_file()
     assert stderr.strip().splitlines() == [
         line for line in stderr.strip().splitlines() if line.startswith("satfault: ")
