@@ -22,6 +22,7 @@ import pytest
 
 from satfault_drake.robot import RobotModel
 from satfault_drake.scenario import RobotConfig, load_scenario
+from satfault_drake.systems.compiled import compiler
 
 ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
@@ -81,12 +82,6 @@ class _StoredRun:
         self.summary = summary
 
 
-def _has_compiler() -> bool:
-    from satfault_drake.systems.compiled import compiler
-
-    return compiler() is not None
-
-
 # The paper runs computed with another backend than the default. The law-(6) run (about
 # 950 000 evaluations: stiff once Θ̂ has wound up) takes about 105 s of the suite on the
 # default (symbolic) backend and about 25 s compiled, where a C compiler is found. The
@@ -94,7 +89,7 @@ def _has_compiler() -> bool:
 # tests/test_compiled.py and to the goldens by both; tests/test_golden.py checks this 30 s
 # run against the golden and the default backend's first seconds as well, and
 # `satfault golden fig1_law6_saturation` the default backend's whole run.
-PAPER_RUN_BACKEND = {SLOWEST_RUN: "compiled"} if _has_compiler() else {}
+PAPER_RUN_BACKEND = {SLOWEST_RUN: "compiled"} if compiler() is not None else {}
 
 
 @functools.cache

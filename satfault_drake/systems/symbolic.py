@@ -167,25 +167,27 @@ def _add_block(
     """
     exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
     earlier: list[tuple[str, np.ndarray, object]] = []  # (port name, variables, source port)
+
+    def and_earlier() -> Inputs:  # the block's inputs and the stages computed so far
+        read = Inputs()
+        read.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
+        return read
+
     for k, (variables, exprs) in enumerate(stages or []):
-        stage_inputs = Inputs()
-        stage_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
         ins, outs = _symbolic_system(
             builder,
             f"{name}_stage{k}",
-            stage_inputs,
+            and_earlier(),
             [("value", exprs)],
             time=time,
             constant=constant,
         )
         _wire(builder, ins, inputs, earlier, exported)
         earlier.append((f"stage{k}", variables, outs["value"]))
-    final_inputs = Inputs()
-    final_inputs.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
     ins, outs = _symbolic_system(
         builder,
         f"{name}_math",
-        final_inputs,
+        and_earlier(),
         outputs,
         state=state,
         dynamics=dynamics,
