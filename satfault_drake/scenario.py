@@ -26,7 +26,7 @@ from typing import Any
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from satfault_drake.files import (
     MAX_YAML_BYTES,
@@ -555,6 +555,10 @@ def _default_simulator() -> SimulatorConfig:
     )
 
 
+# The integration schemes a scenario may name: Drake's own list.
+INTEGRATION_SCHEMES = tuple(GetIntegrationSchemes())
+
+
 @dc.dataclass
 class Scenario:
     # A short name, used in summaries and figure titles.
@@ -628,12 +632,15 @@ class Scenario:
             f"gives {samples:.3g} samples over {self.duration} s; at most {MAX_LOG_SAMPLES:.0e}",
         )
         s = self.simulator
+        _one_of("simulator.integration_scheme", s.integration_scheme, INTEGRATION_SCHEMES)
         _require(
             s.accuracy > 0 and s.max_step_size > 0,
             "simulator",
             f"accuracy={s.accuracy}, max_step_size={s.max_step_size}",
             "both must be > 0",
         )
+        # (a run starts at t = 0: the log, the trajectory and the fault onset count from it)
+        _require(s.start_time == 0, "simulator.start_time", s.start_time, "must be 0 [s]")
         self.limits.check("limits")
         self._check_device()
         lim = self.limits

@@ -146,6 +146,17 @@ BAD_CASES = {
         GOOD.replace("end_effector_frame: ee", "end_effector_frame: tool0"),
         "robot.end_effector_frame",
     ),
+    "unknown integrator": (
+        GOOD.replace("integration_scheme: runge_kutta3", "integration_scheme: rk45"),
+        "simulator.integration_scheme: 'rk45' is not allowed; allowed: bogacki_shampine3, ",
+    ),
+    "later start time": (  # (Drake would start the clock there: the run would be shifted)
+        GOOD.replace(
+            "integration_scheme: runge_kutta3",
+            "integration_scheme: runge_kutta3\n  start_time: 5.0",
+        ),
+        "simulator.start_time: 5.0 is not allowed; must be 0 [s]",
+    ),
 }
 
 
