@@ -38,10 +38,11 @@ import dataclasses as dc
 import inspect
 import time
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     LogVectorOutput,
@@ -75,7 +76,7 @@ from satfault_drake.systems.block import Block, State, sample_period
 from satfault_drake.systems.compiled import CompiledSystem
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
-from satfault_drake.systems.fused import Readout, fused_system
+from satfault_drake.systems.fused import FusedPorts, Readout, fused_system
 
 
 @dc.dataclass(frozen=True)
@@ -194,10 +195,10 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         fused = [*(b for b in declared if b not in apart), monitor]
         # the readout: the log's signals (J apart, for the run guard)
         controller = fused_system(
-            fused, law.sources, period, continuous, LOG_SIGNALS, backend == "compiled"
+            fused, law.sources, period, continuous, LOG_SIGNALS, backend == "compiled", builder
         )
         readout, jacobian, loop = controller.readout, controller.jacobian, controller.loop
-        system = builder.AddSystem(controller.system)
+        system = controller.ports  # (its systems are the diagram's own)
         systems[FUSED_NAME] = blocks[FUSED_NAME] = system
         owners.update({b.name: system for b in fused})
         declared = apart
@@ -239,11 +240,10 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             if name not in TRUE_STATE_READERS and system.HasInputPort("state"):
                 feeds[name, "state"] = measured
     for name, system in blocks.items():
-        for k in range(system.num_input_ports()):
-            port = system.get_input_port(k)
-            source = feeds.get((name, port.get_name())) or signal(port.get_name())
+        for port_name, port in _input_ports(system):
+            source = feeds.get((name, port_name)) or signal(port_name)
             if source is None:
-                raise ValueError(f"{name}.{port.get_name()}: no signal of that name to wire")
+                raise ValueError(f"{name}.{port_name}: no signal of that name to wire")
             builder.Connect(source, port)
     if "joint_friction" in systems:
         builder.Connect(
@@ -267,7 +267,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     for name in ("state", *LOG_SIGNALS[2:], *([FUSED_INPUTS] if readout else [])):
         port = logged.get(name) or signal(name)
         if readout is not None and name != FUSED_INPUTS:
-            if name == "state" or port is None or port.get_system().get_name() == FUSED_NAME:
+            if name == "state" or port is None or systems[FUSED_NAME].owns(port):
                 continue  # computed by the readout from the logged inputs (the state in them)
         logger = LogVectorOutput(port, builder, scenario.log_period)
         logger.set_name(f"log_{name}")
@@ -288,6 +288,15 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         jacobian=jacobian,
         loop=loop,
     )
+
+
+def _input_ports(system: Any) -> list[tuple[str, InputPort]]:
+    """A system's input ports by name (the fused controller's: those of its systems that take
+    the signals it does not compute)."""
+    if isinstance(system, FusedPorts):
+        return list(system.inputs.items())
+    ports = [system.get_input_port(k) for k in range(system.num_input_ports())]
+    return [(port.get_name(), port) for port in ports]
 
 
 def _connect_actuation(builder: DiagramBuilder, plant: MultibodyPlant, tau: OutputPort) -> None:

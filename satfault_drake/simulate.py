@@ -471,7 +471,7 @@ class _RunGuard:
             block: Any = built.owners.get(key)
             if block is not None:
                 port = block.GetOutputPort(label)
-                context = block.GetMyContextFromRoot(root_context)
+                context = port.get_system().GetMyContextFromRoot(root_context)
                 limit = lim.max_estimate if bounded else np.inf
                 self._estimates.append((label, block, port, context, limit))
         self._estimate_bound = np.concatenate(  # every estimate's entries, checked at once
@@ -481,10 +481,8 @@ class _RunGuard:
         self._J: Callable[[float], Any]  # J at the time given, from the run's context
         if built.jacobian is not None:  # the fused controller: J from its readout
             fused: Any = built.systems[FUSED_NAME]
-            inputs, fused_context = (
-                fused.GetOutputPort(FUSED_INPUTS),
-                fused.GetMyContextFromRoot(root_context),
-            )
+            inputs = fused.GetOutputPort(FUSED_INPUTS)
+            fused_context = inputs.get_system().GetMyContextFromRoot(root_context)
             jacobian = built.jacobian
             self._J = lambda t: jacobian.at(t, inputs.Eval(fused_context))["J"]
         else:

@@ -181,7 +181,7 @@ def test_without_pythons_headers_the_loop_runs_through_ctypes(monkeypatch):
     over = {"backend": "compiled", "controller.gains.K": 102.0, "duration": 0.2}
     scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides=over)
     built = build_diagram(scenario)
-    hot = built.systems["fused_controller"].GetSubsystemByName("fused_controller_hot")
+    hot = built.diagram.GetSubsystemByName("fused_controller_hot")
     assert type(hot._kernel).__name__ == "function"
     monkeypatch.undo()
     fast = run_simulation(scenario)

@@ -39,8 +39,7 @@ def test_fused_controller_is_one_system_wired_by_the_blocks_port_names(name):
     apart = {"actuator", "zero_order_hold"} if sampled else set()
     assert set(fused.systems) == {"fused_controller"} | apart
     controller = fused.systems["fused_controller"]
-    inputs = [controller.get_input_port(k).get_name() for k in range(controller.num_input_ports())]
-    assert inputs == ["state"]
+    assert list(controller.inputs) == ["state"]  # the inputs wired by name
     assert set(fused.owners) == set(composed.owners)
     for block, system in composed.owners.items():  # every port the run reads, same size
         twin = fused.owners[block]

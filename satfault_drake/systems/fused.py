@@ -34,10 +34,11 @@ from __future__ import annotations
 
 import dataclasses as dc
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pydrake.symbolic as sym
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import (
     Adder,
     ConstantVectorSource,
@@ -79,8 +80,10 @@ def fused_system(
     continuous: bool = True,
     signals: tuple[str, ...] | None = None,
     compiled: bool = False,
+    builder: DiagramBuilder | None = None,
 ) -> FusedController:
-    """The blocks as one fused controller (see the module docstring).
+    """The blocks as one fused controller (see the module docstring), its systems added to
+    ``builder`` (the closed loop's; None: a builder of its own, for a controller alone).
 
     ``blocks`` are the declared blocks to fuse (any order), ``sources`` the law's
     "block.port" sources of the signals that are not one output port of their name
@@ -97,7 +100,7 @@ def fused_system(
         fusion = _Fusion(blocks, sources, period, continuous or period is None)
         fusion.wanted = signals
         fusion.compiled = compiled
-        return fusion.build()
+        return fusion.build(builder or DiagramBuilder())
 
 
 class Readout:
@@ -183,17 +186,65 @@ class CompiledReadout(Readout):
         return self._split(rows, axis=1)
 
 
+class FusedPorts:
+    """The fused controller's ports by name, as a system's: its systems are the closed loop's
+    own (not a Diagram of their own, whose exported ports and nested derivatives cost about
+    6 % of an evaluation of the compiled loop), so this stands for them where the diagram wires
+    blocks by their port names and the run guard reads a block's state port."""
+
+    def __init__(
+        self, inputs: dict[str, InputPort], outputs: dict[str, OutputPort], systems: list
+    ) -> None:
+        self.inputs = inputs  # the external inputs' ports (the plant's state), by name
+        self._outputs = outputs
+        self._systems = systems
+
+    def get_name(self) -> str:
+        return NAME
+
+    def HasOutputPort(self, name: str) -> bool:  # noqa: N802 (a system's method name)
+        return name in self._outputs
+
+    def GetOutputPort(self, name: str) -> OutputPort:  # noqa: N802
+        return self._outputs[name]
+
+    def output_ports(self) -> dict[str, OutputPort]:
+        return dict(self._outputs)
+
+    def GetSystems(self) -> list:  # noqa: N802
+        return list(self._systems)
+
+    def owns(self, port: OutputPort) -> bool:
+        """Whether ``port`` belongs to one of the controller's systems."""
+        return any(port.get_system() is system for system in self._systems)
+
+
 @dc.dataclass
 class FusedController:
-    """The fused controller: the system the diagram runs, the readout of its signals, and
-    one of J alone (the run guard's, once per log period)."""
+    """The fused controller: its ports in the diagram, the readout of its signals, and one of
+    J alone (the run guard's, once per log period)."""
 
-    system: Diagram
+    ports: FusedPorts
     readout: Readout
     jacobian: Readout | None
     # compiled, continuous: the one system computed in Python at every derivative evaluation
     # (the run guard counts evaluations there instead of running a monitor after every step)
     loop: compiled.CompiledSystem | None = None
+
+
+class _Recorder:
+    """A builder's AddSystem and Connect, keeping the systems added."""
+
+    def __init__(self, builder: DiagramBuilder) -> None:
+        self._builder = builder
+        self.systems: list = []
+
+    def AddSystem(self, system):  # noqa: N802
+        self.systems.append(system)
+        return self._builder.AddSystem(system)
+
+    def Connect(self, source, sink) -> None:  # noqa: N802
+        self._builder.Connect(source, sink)
 
 
 class FusedOps(StagedOps):
@@ -294,7 +345,7 @@ class _Fusion:
 
     # ---- build -------------------------------------------------------------------------
 
-    def build(self) -> FusedController:
+    def build(self, parent: DiagramBuilder) -> FusedController:
         self._compose()
         sampled = self.period is not None
         memory_vars = [v for m in self.memory for v in m.variables]
@@ -313,7 +364,7 @@ class _Fusion:
                 post = m.block.state.post_update
                 nxt.append((post(self.ops, step) if post else step) - m.x0)
 
-        builder = DiagramBuilder()
+        builder: Any = _Recorder(parent)
         first = [v for name in sorted(self.inputs) for v in _vars(self.inputs[name])]
         first += memory_vars + flag_vars
         sizes = [self.inputs[name].size for name in sorted(self.inputs)]
@@ -389,12 +440,8 @@ class _Fusion:
                 for k, f in enumerate(flags):
                     builder.Connect(f, fmux.get_input_port(k))
                 builder.Connect(fmux.get_output_port(0), mux.get_input_port(port))
-        for k, name in enumerate(sorted(self.inputs)):
-            builder.ExportInput(mux.get_input_port(k), name)
-        for name, port_ in exported.items():
-            builder.ExportOutput(port_, name)
-        diagram = builder.Build()
-        diagram.set_name(NAME)
+        inputs = {name: mux.get_input_port(k) for k, name in enumerate(sorted(self.inputs))}
+        ports = FusedPorts(inputs, exported, builder.systems)
         wanted = [(k, e) for k, e in outputs if self.wanted is None or k in self.wanted]
         J = [(k, e) for k, e in outputs if k == "J"]
         readout = self._readout(wanted, first)
@@ -404,7 +451,7 @@ class _Fusion:
             for attach in self.attach:
                 attach(library)
         loop = self.loop if not sampled else None  # (sampled: evaluated once per sample)
-        return FusedController(diagram, readout, jacobian, loop)
+        return FusedController(ports, readout, jacobian, loop)
 
     def _readout(self, outputs: list[tuple[str, np.ndarray]], first: list) -> Readout:
         """Every signal from the controller's inputs, as a Diagram of its own (never
