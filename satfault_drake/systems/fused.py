@@ -27,7 +27,10 @@ expressions. Drake 1.51 asks every SymbolicVectorSystem of a diagram with contin
 its derivatives, and a stateless one carries a constant state whose (zero) derivative copies
 its whole environment at every evaluation: a readout in the loop cost that for every signal.
 The ports the loop and the run guard read (the actuation, the estimators' states) are named as
-the blocks' ports, so the diagram wires the fused controller as it wires the blocks.
+the blocks' ports, so the diagram wires the fused controller as it wires the blocks. Its
+systems are added to the closed loop's own builder, not to a Diagram of their own
+(:class:`FusedPorts` names their ports): a nested Diagram's exported ports and derivatives
+cost about 6 % of an evaluation of the compiled loop.
 """
 
 from __future__ import annotations
@@ -202,16 +205,13 @@ class FusedPorts:
     def get_name(self) -> str:
         return NAME
 
-    def HasOutputPort(self, name: str) -> bool:  # noqa: N802 (a system's method name)
+    def HasOutputPort(self, name: str) -> bool:
         return name in self._outputs
 
-    def GetOutputPort(self, name: str) -> OutputPort:  # noqa: N802
+    def GetOutputPort(self, name: str) -> OutputPort:
         return self._outputs[name]
 
-    def output_ports(self) -> dict[str, OutputPort]:
-        return dict(self._outputs)
-
-    def GetSystems(self) -> list:  # noqa: N802
+    def GetSystems(self) -> list:
         return list(self._systems)
 
     def owns(self, port: OutputPort) -> bool:
@@ -239,11 +239,11 @@ class _Recorder:
         self._builder = builder
         self.systems: list = []
 
-    def AddSystem(self, system):  # noqa: N802
+    def AddSystem(self, system: Any) -> Any:
         self.systems.append(system)
         return self._builder.AddSystem(system)
 
-    def Connect(self, source, sink) -> None:  # noqa: N802
+    def Connect(self, source: OutputPort, sink: InputPort) -> None:
         self._builder.Connect(source, sink)
 
 
