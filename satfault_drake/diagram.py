@@ -195,7 +195,13 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         fused = [*(b for b in declared if b not in apart), monitor]
         # the readout: the log's signals (J apart, for the run guard)
         controller = fused_system(
-            fused, law.sources, period, continuous, LOG_SIGNALS, backend == "compiled", builder
+            fused,
+            law.sources,
+            period,
+            continuous,
+            LOG_SIGNALS,
+            backend == "compiled",
+            builder=builder,
         )
         readout, jacobian, loop = controller.readout, controller.jacobian, controller.loop
         system = controller.ports  # (its systems are the diagram's own)

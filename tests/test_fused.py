@@ -40,6 +40,12 @@ def test_fused_controller_is_one_system_wired_by_the_blocks_port_names(name):
     assert set(fused.systems) == {"fused_controller"} | apart
     controller = fused.systems["fused_controller"]
     assert list(controller.inputs) == ["state"]  # the inputs wired by name
+    # its systems are the closed loop's own (the top diagram's children), none a Diagram
+    inner = set(map(id, controller.GetSystems()))
+    assert inner and inner <= set(map(id, fused.diagram.GetSystems()))
+    assert not any(isinstance(s, Diagram) for s in controller.GetSystems())
+    assert controller.owns(controller.GetOutputPort("theta_hat"))
+    assert not controller.owns(fused.plant.get_state_output_port())
     assert set(fused.owners) == set(composed.owners)
     for block, system in composed.owners.items():  # every port the run reads, same size
         twin = fused.owners[block]

@@ -83,10 +83,11 @@ def fused_system(
     continuous: bool = True,
     signals: tuple[str, ...] | None = None,
     compiled: bool = False,
-    builder: DiagramBuilder | None = None,
+    *,
+    builder: DiagramBuilder,
 ) -> FusedController:
     """The blocks as one fused controller (see the module docstring), its systems added to
-    ``builder`` (the closed loop's; None: a builder of its own, for a controller alone).
+    ``builder``, the closed loop's.
 
     ``blocks`` are the declared blocks to fuse (any order), ``sources`` the law's
     "block.port" sources of the signals that are not one output port of their name
@@ -103,7 +104,7 @@ def fused_system(
         fusion = _Fusion(blocks, sources, period, continuous or period is None)
         fusion.wanted = signals
         fusion.compiled = compiled
-        return fusion.build(builder or DiagramBuilder())
+        return fusion.build(builder)
 
 
 class Readout:
@@ -191,8 +192,7 @@ class CompiledReadout(Readout):
 
 class FusedPorts:
     """The fused controller's ports by name, as a system's: its systems are the closed loop's
-    own (not a Diagram of their own, whose exported ports and nested derivatives cost about
-    6 % of an evaluation of the compiled loop), so this stands for them where the diagram wires
+    own (the module docstring says why), so this stands for them where the diagram wires
     blocks by their port names and the run guard reads a block's state port."""
 
     def __init__(
