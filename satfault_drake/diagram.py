@@ -27,9 +27,12 @@ Law (2) (``ideal``) leaves out the ξ filter, the δ̂ estimator and the compens
 (``aux``) uses the auxiliary filter (5) and no δ̂. In the ``sampled`` time model the estimators'
 states are discrete at the period and a zero-order hold feeds the actuator (none when the plant
 is discrete at the period: its step holds the command). With ``backend:
-fused`` the loop's blocks and the monitor are one generated system (``systems/fused.py``, the
-actuator apart behind a hold), wired by the same port names; it takes no device section.
-``backend: compiled`` is the same system with its loop compiled (``systems/compiled.py``).
+fused`` the loop's blocks and the monitor are one generated system (``systems/fused.py``), wired
+by the same port names; apart, as symbolic blocks, stay the device's blocks (:data:`DEVICE_APART`)
+and the actuator behind a hold or the device's actuation. With ``sensing`` the fused blocks read
+``measured_state`` where the composed diagram wires the measured state to their ``state`` port,
+and ``task_error`` (fused) gives the log's true x and e. ``backend: compiled`` is the same system
+with its loop compiled (``systems/compiled.py``).
 """
 
 from __future__ import annotations
@@ -112,6 +115,10 @@ DEVICE = {
 # Blocks that read the plant's state as the monitor does, not as the controller: they keep
 # the true state when the controller's is measured.
 TRUE_STATE_READERS = ("lyapunov_monitor", "task_error", "joint_friction", "sensing")
+# The device's blocks the fused backends leave apart, as symbolic blocks: the encoders and their
+# filter (sampled with the controller), the friction on the plant and the command's delay and
+# DAC (after the hold). The controller's blocks then read ``measured_state`` by name.
+DEVICE_APART = ("sensing", "joint_friction", "actuation")
 
 # The signals of the log (README, "The log a run writes"), in the order they are written.
 LOG_SIGNALS = (
@@ -188,11 +195,17 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         isinstance(b.state, State) and b.state.period is None for b in (*declared, monitor)
     )
     readout = jacobian = loop = None
-    if backend in FUSED_BACKENDS:  # one system for the controller and the monitor (the actuator
-        # apart when a hold feeds it), wired by the same port names as the blocks
+    if backend in FUSED_BACKENDS:  # one system for the controller and the monitor, wired by the
+        # same port names as the blocks; apart, as symbolic blocks: the actuator when a hold or
+        # the device's actuation feeds it, and the device's effects on the plant's side
         held = period is not None and scenario.robot.plant_time_step != period
-        apart = [b for b in declared if held and b.name == "actuator"]
+        apart_names = {*DEVICE_APART, *(["actuator"] if held or scenario.actuation else [])}
+        apart = [b for b in declared if b.name in apart_names]
         fused = [*(b for b in declared if b not in apart), monitor]
+        log_sources: dict[str, str] = {}
+        if scenario.sensing is not None:  # the controller's blocks read the measured state
+            fused = [b if b.name in TRUE_STATE_READERS else _reading_measured(b) for b in fused]
+            log_sources = {"x": "task_error.x_true", "e": "task_error.e_true"}
         # the readout: the log's signals (J apart, for the run guard)
         controller = fused_system(
             fused,
@@ -202,6 +215,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             LOG_SIGNALS,
             backend == "compiled",
             builder=builder,
+            log_sources=log_sources,
         )
         readout, jacobian, loop = controller.readout, controller.jacobian, controller.loop
         system = controller.ports  # (its systems are the diagram's own)
@@ -242,7 +256,9 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         add(monitor)
     if "sensing" in systems:  # the controller's blocks see the measured state
         measured = systems["sensing"].GetOutputPort("measured_state")
-        for name, system in blocks.items():
+        for name, system in blocks.items():  # (the fused controller's read it by name)
+            if isinstance(system, FusedPorts):
+                continue
             if name not in TRUE_STATE_READERS and system.HasInputPort("state"):
                 feeds[name, "state"] = measured
     for name, system in blocks.items():
@@ -294,6 +310,20 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         jacobian=jacobian,
         loop=loop,
     )
+
+
+def _reading_measured(block: Block) -> Block:
+    """The block with its ``state`` input read from ``measured_state`` (the fused backends,
+    with ``sensing:``; the composed diagram wires the same port to it instead)."""
+    if "state" not in block.inputs:
+        return block
+    inputs = {"measured_state" if k == "state" else k: size for k, size in block.inputs.items()}
+
+    def equation(ops, u, x, t):  # noqa: ANN001, ANN202
+        renamed = {"state" if k == "measured_state" else k: v for k, v in u.items()}
+        return block.equation(ops, renamed, x, t)
+
+    return dc.replace(block, inputs=inputs, equation=equation)
 
 
 def _input_ports(system: Any) -> list[tuple[str, InputPort]]:

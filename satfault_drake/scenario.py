@@ -671,13 +671,6 @@ class Scenario:
                 self.actuation.dac_bits,
                 "the DAC spans ±actuator.u_max, which must then be finite",
             )
-        for name in ("sensing", "friction", "actuation"):
-            _require(
-                self.backend not in FUSED_BACKENDS or getattr(self, name) is None,
-                "backend",
-                self.backend,
-                f"the {self.backend} backend has no device blocks: drop `{name}:` or use symbolic",
-            )
 
     def check_sizes(self, sizes: Sizes) -> None:
         """Checks every list's size against the robot's n, p and w."""

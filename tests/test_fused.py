@@ -150,11 +150,14 @@ def test_the_run_guard_stops_a_discrete_loop_between_its_advances(backend):
     assert 0 < result.summary["t_end"] < 3.0
 
 
-# The scenarios the fused backend can run (no device section, an arm of at most 3 joints: the
-# symbolic regressor): each against its golden, the paper's two headline runs over their whole
-# 30 s, the others over their first 3 s (their goldens' whole length on the default backend
-# is test_golden's).
+# The scenarios the fused backend can run (an arm of at most 3 joints: the symbolic regressor):
+# each against its golden, the paper's two headline runs over their whole 30 s, the others over
+# their first 3 s, the Touch with its device effects (the friction: about 50 evaluations per
+# 1 ms sample) over its first second (their goldens' whole length, or the compiled runs', is
+# test_golden's).
 FUSED_GOLDEN = {
+    "touch_law2_hardware": 1.0,
+    "touch_proposed_hardware": 1.0,
     "fig3_proposed_sat_fault": None,
     "fig3_proposed_sat_fault_1khz": None,
     "ideal": 3.0,

@@ -21,7 +21,9 @@ from satfault_drake import golden
 from satfault_drake.diagram import build_diagram
 from satfault_drake.ops import NUMERIC, SYMBOLIC
 from satfault_drake.robot import RobotModel
+from satfault_drake.scenario import BACKENDS as SCENARIO_BACKENDS
 from satfault_drake.scenario import (
+    FUSED_BACKENDS,
     ActuationConfig,
     ActuatorConfig,
     FrictionConfig,
@@ -269,28 +271,58 @@ def test_a_scenario_without_the_sections_has_none_of_the_blocks():
     assert not {"sensing", "joint_friction", "actuation", "task_error"} & set(built.systems)
 
 
-def test_hardware_scenario_backends_agree():
-    """The effects on, at their scenario values, on both backends (0.3 s)."""
+@pytest.mark.parametrize("plant_time_step", [0.0, T])
+def test_hardware_scenario_backends_agree(plant_time_step):
+    """The effects on, at their scenario values, on every backend (0.3 s), on the continuous
+    plant and on a discrete one at the servo period. The fused backends keep the device's
+    blocks apart and fuse the rest, the controller's blocks reading the measured state."""
     logs = {}
-    for backend in BACKENDS:
+    for backend in SCENARIO_BACKENDS:
         scenario = load_scenario(
             scenario_path("touch_proposed_hardware"),
-            overrides={"duration": 0.3, "backend": backend},
+            overrides={
+                "duration": 0.3,
+                "backend": backend,
+                "robot.plant_time_step": plant_time_step,
+            },
         )
-        logs[backend] = run_simulation(scenario, warnings=[]).log
-    for signal in ("q", "v", "e", "tau_cmd", "tau_applied", "theta_hat", "delta_hat"):
-        np.testing.assert_allclose(
-            logs["python"][signal], logs["symbolic"][signal], rtol=0, atol=golden.ATOL[signal]
-        )
+        result = run_simulation(scenario, warnings=[])
+        assert result.summary["status"] == "completed", result.summary["reason"]
+        logs[backend] = result.log
+    for backend in SCENARIO_BACKENDS:
+        for signal in ("q", "v", "e", "tau_cmd", "tau_applied", "theta_hat", "delta_hat"):
+            np.testing.assert_allclose(
+                logs[backend][signal],
+                logs["symbolic"][signal],
+                rtol=0,
+                atol=golden.ATOL[signal],
+                err_msg=f"{backend} {signal}",
+            )
     # The log's x and e are the arm's true ones (task_error on the plant's q), not the
-    # controller's, computed from the encoder's q̃.
-    log, arm = logs["symbolic"], RobotModel(scenario.robot)
-    true_x = np.array([arm.ee_position(q) for q in log["q"]])
-    np.testing.assert_allclose(log["x"], true_x, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(log["e"], true_x - log["x_d"], rtol=0, atol=1e-12)
+    # controller's, computed from the encoder's q̃: on every backend.
+    arm = RobotModel(scenario.robot)
     step = 2 * math.pi / scenario.sensing.counts_per_revolution[1]
-    measured_x = np.array([arm.ee_position(np.floor(q / step + 0.5) * step) for q in log["q"]])
-    assert np.abs(measured_x - true_x).max() > 1e-6  # the encoder's q̃ would give another x
+    for backend, log in logs.items():
+        true_x = np.array([arm.ee_position(q) for q in log["q"]])
+        np.testing.assert_allclose(log["x"], true_x, rtol=0, atol=1e-12, err_msg=backend)
+        np.testing.assert_allclose(log["e"], true_x - log["x_d"], rtol=0, atol=1e-12)
+        measured = np.array([arm.ee_position(np.floor(q / step + 0.5) * step) for q in log["q"]])
+        assert np.abs(measured - true_x).max() > 1e-6  # the encoder's q̃ would give another x
+
+
+def test_the_fused_backends_keep_the_devices_blocks_apart_and_fuse_the_rest():
+    for backend in FUSED_BACKENDS:
+        scenario = load_scenario(
+            scenario_path("touch_proposed_hardware"), overrides={"backend": backend}
+        )
+        built = build_diagram(scenario)
+        # the device's blocks (and the actuator behind them) as blocks of their own
+        assert {"sensing", "joint_friction", "actuation", "actuator"} <= set(built.systems)
+        # the controller's blocks and task_error (the log's true x and e) fused
+        assert {"task_error", "controller", "regressor"} <= set(built.owners)
+        assert not {"task_error", "controller", "regressor"} & set(built.systems)
+        fused = built.systems["fused_controller"]
+        assert {"state", "measured_state"} <= set(fused.inputs)  # the true and the measured
 
 
 @pytest.mark.parametrize(

@@ -85,6 +85,7 @@ def fused_system(
     compiled: bool = False,
     *,
     builder: DiagramBuilder,
+    log_sources: dict[str, str] | None = None,
 ) -> FusedController:
     """The blocks as one fused controller (see the module docstring), its systems added to
     ``builder``, the closed loop's.
@@ -98,10 +99,13 @@ def fused_system(
     loop and the run guard read (the actuation, the estimators' states) and ``fused_inputs``,
     for the log; the readout gives the other signals from that (those named in ``signals``,
     default all). With ``compiled`` the loop's system (``hot``) is one compiled function
-    (:mod:`satfault_drake.systems.compiled`), and so is each readout.
+    (:mod:`satfault_drake.systems.compiled`), and so is each readout. ``log_sources``: the
+    "block.port" the readout gives a signal from in place of the one of its name (the true x
+    and e of ``task_error`` when the controller's are measured).
     """
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid" flag
         fusion = _Fusion(blocks, sources, period, continuous or period is None)
+        fusion.log_sources = dict(log_sources or {})
         fusion.wanted = signals
         fusion.compiled = compiled
         return fusion.build(builder)
@@ -280,6 +284,7 @@ class _Fusion:
         self.blocks, self.sources, self.period = list(blocks), dict(sources), period
         self.continuous = continuous
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
+        self.log_sources: dict[str, str] = {}  # signal -> "block.port" the readout gives
         self.compiled = False  # the loop as one compiled function (systems/compiled.py)
         self.sources_c: list[str] = []  # compiled: each function's C, one library for all
         self.attach: list[Callable[[compiled.Library], None]] = []  # gives each its function
@@ -598,6 +603,8 @@ class _Fusion:
             value = self._find(name)
             if value is not None:
                 out[name] = value
+        for name, source in self.log_sources.items():
+            out[name] = self.signals[tuple(source.split("."))]
         return [(k, np.array([as_expression(e) for e in v])) for k, v in out.items()]
 
 
