@@ -30,8 +30,9 @@ SHORT_S = {
     "touch_law2_hardware": 3.0,
     "touch_proposed_hardware": 3.0,
 }
-# The paper runs the suite computes with another backend (conftest.PAPER_RUN_BACKEND): their
-# 30 s against the golden, and the default backend's first seconds too.
+# The runs the suite computes with the compiled backend (conftest.COMPILED_RUNS, where a C
+# compiler is found): their whole run against the golden, and the default backend's first
+# seconds too.
 DEFAULT_BACKEND_S = 5.0
 
 

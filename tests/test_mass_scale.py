@@ -8,6 +8,7 @@ from xml.etree import ElementTree
 import numpy as np
 import pytest
 from conftest import (
+    LONG_RUN_OVERRIDES,
     assert_one_line_error,
     assert_regressor_is_inverse_dynamics,
     satfault,
@@ -138,8 +139,8 @@ def test_the_mass_scale_reaches_the_simulated_plant():
     np.testing.assert_allclose(masses[1], 2.5 * np.array(masses[0]), rtol=1e-14)
 
 
-def _touch(scale: float):
-    scenario = load_scenario(scenario_path("touch_proposed_sat_fault"))
+def _touch(scale: float, overrides: dict | None = None):
+    scenario = load_scenario(scenario_path("touch_proposed_sat_fault"), overrides=overrides)
     return dc.replace(scenario, robot=dc.replace(scenario.robot, mass_scale=scale))
 
 
@@ -161,7 +162,7 @@ def test_the_touch_gravity_margin_shrinks_linearly_and_fails_past_2_2_times():
 def test_the_touch_tracks_within_its_limits_from_half_to_twice_the_estimated_masses(scale):
     from satfault_drake.simulate import run_simulation
 
-    run = run_simulation(_touch(scale))
+    run = run_simulation(_touch(scale, LONG_RUN_OVERRIDES))  # compiled where it can be
     log = run.log
     assert run.summary["status"] == "completed"
     e = np.linalg.norm(log["e"], axis=1)
@@ -176,7 +177,12 @@ def test_law_2_chatters_on_a_quarter_of_the_touchs_masses():
 
     scenario = load_scenario(
         scenario_path("touch_law2_saturation"),
-        overrides={"duration": 6.0, "log_period": 0.0005, "robot.mass_scale": 0.25},
+        overrides={
+            "duration": 6.0,
+            "log_period": 0.0005,
+            "robot.mass_scale": 0.25,
+            **LONG_RUN_OVERRIDES,  # compiled where it can be
+        },
     )
     log = run_simulation(scenario).log
     late = log["t"] >= 4.0
@@ -186,7 +192,8 @@ def test_law_2_chatters_on_a_quarter_of_the_touchs_masses():
     assert np.mean(np.isclose(np.abs(tau), 0.075, rtol=0, atol=1e-9)) > 0.5
     # At the estimated masses the same law does not chatter.
     nominal = load_scenario(
-        scenario_path("touch_law2_saturation"), overrides={"duration": 6.0, "log_period": 0.0005}
+        scenario_path("touch_law2_saturation"),
+        overrides={"duration": 6.0, "log_period": 0.0005, **LONG_RUN_OVERRIDES},
     )
     log = run_simulation(nominal).log
     assert np.count_nonzero(np.diff(np.sign(log["tau_applied"][log["t"] >= 4.0, 2]))) < 10

@@ -458,7 +458,10 @@ def test_the_sweep_runs_unchanged_on_a_dask_cluster(tmp_path, capsys, parallel_s
     assert (tmp_path / "dask" / "heatmap.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys):
+def test_an_unreachable_scheduler_is_one_line_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    from satfault_drake.sweep import executors
+
+    monkeypatch.setattr(executors, "SCHEDULER_TIMEOUT_S", 1.0)  # (10 s: the same refusal, later)
     path = write_sweep(tmp_path / "in", TINY)
     out = tmp_path / "out"
     args = ["sweep", str(path), "--out", str(out), "--scheduler", "tcp://127.0.0.1:9"]

@@ -34,6 +34,8 @@ from satfault_drake.sweep.config import Sweep, SweepError, flatten_metrics, poin
 TASKS_PER_WORKER = 20
 # How often a worker checks that its parent is alive [s] (where PR_SET_PDEATHSIG is missing).
 PARENT_POLL_S = 0.5
+# How long a sweep waits for a dask scheduler to answer before it stops with "cannot connect".
+SCHEDULER_TIMEOUT_S = 10.0
 
 
 def run_point(task: dict[str, Any]) -> dict[str, Any]:
@@ -170,7 +172,8 @@ def dask_client(scheduler: Any) -> tuple[Any, bool]:
     if isinstance(scheduler, Client):
         return scheduler, False
     try:
-        return Client(str(scheduler), timeout="10s"), True  # type: ignore[no-untyped-call]
+        client = Client(str(scheduler), timeout=f"{SCHEDULER_TIMEOUT_S:g}s")  # type: ignore[no-untyped-call]
+        return client, True
     except (OSError, TimeoutError) as e:
         raise SweepError(
             f"--scheduler {one_line(scheduler, 200)}: cannot connect ({one_line(e, 200)})"
