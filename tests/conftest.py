@@ -82,21 +82,24 @@ class _StoredRun:
         self.summary = summary
 
 
-# The 30 s runs the suite computes with the compiled backend, where a C compiler is found: the
-# scenario runs whose claims are the scenario's, not a backend's. The paper's own continuous
-# runs (ideal, proposed_no_saturation, fig3_proposed_sat_fault) stay on the default
-# (symbolic) backend over their whole 30 s. The law-(6) run (about 950 000 evaluations: stiff
-# once Θ̂ has wound up) takes about 105 s of the suite on the default backend and about 25 s
-# compiled; the Touch's 30 s runs about 15 s and 3.6 s. The compiled loop is held to the
-# default backend's log by tests/test_fused.py and tests/test_compiled.py and to the goldens
-# by both; tests/test_golden.py checks each of these runs against its golden and the default
-# backend's first seconds as well, and `satfault golden NAME` the default backend's whole run.
+# The scenario runs the suite computes with the compiled backend, where a C compiler is found:
+# those whose claims are the scenario's, not a backend's. The paper's own continuous runs
+# (ideal, proposed_no_saturation, fig3_proposed_sat_fault) stay on the default (symbolic)
+# backend over their whole 30 s. On the default backend and compiled: the law-(6) run (about
+# 950 000 evaluations, stiff once Θ̂ has wound up) about 105 s and 25 s; the Touch's 30 s runs
+# about 15 s and 3.6 s; its 15 s device runs about 85 s and 24 s. The compiled loop is held to
+# the default backend's log by tests/test_fused.py, tests/test_compiled.py and
+# tests/test_hardware.py, and to the goldens by both; tests/test_golden.py checks each of these
+# runs against its golden and the default backend's first seconds as well, and
+# `satfault golden NAME` checks the default backend's whole run.
 COMPILED_RUNS = (
     SLOWEST_RUN,
     "fig3_proposed_sat_fault_1khz",
     "three_link_proposed_sat_fault",
     "touch_identify_excitation",
+    "touch_law2_hardware",
     "touch_law2_saturation",
+    "touch_proposed_hardware",
     "touch_proposed_sat_fault",
     "two_link_identify_excitation",
 )

@@ -20,7 +20,7 @@ NAMES = golden.scenario_names(DIAGRAMS)
 GOLDEN = ROOT / "tests" / "golden"
 # The 6- and 7-joint arms run with the Python blocks, minutes for 30 s, and the Touch with its
 # device effects is slow too: the suite checks the first seconds of their goldens (the whole
-# run: `satfault golden NAME`).
+# run: `satfault golden NAME`), the Touch's whole run where it is computed compiled (below).
 SHORT_S = {
     "ur5e_proposed_sat_fault": 3.0,
     "iiwa14_proposed_sat_fault": 3.0,
@@ -32,8 +32,9 @@ SHORT_S = {
 }
 # The runs the suite computes with the compiled backend (conftest.COMPILED_RUNS, where a C
 # compiler is found): their whole run against the golden, and the default backend's first
-# seconds too.
+# seconds too (DEFAULT_BACKEND_S, or as given here).
 DEFAULT_BACKEND_S = 5.0
+DEFAULT_BACKEND_PREFIX_S = {"touch_law2_hardware": 1.0, "touch_proposed_hardware": 1.0}
 
 
 def test_every_scenario_has_a_golden_and_they_are_small():
@@ -48,14 +49,18 @@ def test_every_scenario_has_a_golden_and_they_are_small():
 @pytest.mark.parametrize("name", NAMES)
 def test_run_matches_its_golden(name):
     reference = golden.load_golden(name, GOLDEN)
-    if name in SHORT_S or name in PAPER_RUN_BACKEND:
-        duration = SHORT_S.get(name, DEFAULT_BACKEND_S)
+    whole = name in PAPER_RUN_BACKEND or name not in SHORT_S
+    if name in PAPER_RUN_BACKEND:
+        duration = DEFAULT_BACKEND_PREFIX_S.get(name, DEFAULT_BACKEND_S)
+    else:
+        duration = SHORT_S.get(name)
+    if duration is not None:  # the default backend's first seconds
         scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides={"duration": duration})
         stop = int(np.searchsorted(reference["t"], duration + 1e-9))
         short = {k: v[:stop] for k, v in reference.items()}
         passed, report = golden.check_golden(name, run_simulation(scenario).log, short)
         assert passed, report
-    if name not in SHORT_S:
+    if whole:
         passed, report = golden.check_golden(name, paper_run(name).log, reference)
         assert passed, report
 
