@@ -103,6 +103,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 # Shared helpers of the tool commands.
 
 
+# The backends `satfault golden --backend` checks with (satfault_drake/scenario.py BACKENDS;
+# written out here so the parser is built without importing Drake).
+GOLDEN_BACKENDS = ("symbolic", "python", "fused", "compiled")
+
+
 class CliError(BadInput):
     """Bad input to a command: reported as one line, exit status 2."""
 
@@ -728,7 +733,8 @@ def make_parser() -> argparse.ArgumentParser:
         "golden signal by signal, with the tolerances of satfault_drake/golden.py. Exit 1 when "
         "a run differs. --update rewrites the goldens and prints what changed: a deliberate "
         "act, never automatic.",
-        "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update",
+        "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update\n"
+        "  satfault golden --backend compiled",
     )
     gold.add_argument(
         "names",
@@ -750,6 +756,12 @@ def make_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="folder of the golden logs (default: tests/golden/ of the source checkout this "
         "runs in)",
+    )
+    gold.add_argument(
+        "--backend",
+        choices=GOLDEN_BACKENDS,
+        help="check the runs on this backend instead of each scenario's own (a scenario that "
+        "refuses it is listed, not run); the goldens themselves are made with their own",
     )
     gold.set_defaults(func=cmd_golden)
 
@@ -962,7 +974,8 @@ def _bench_arms(args: argparse.Namespace) -> int:
 
 def cmd_golden(args: argparse.Namespace) -> int:
     from satfault_drake import golden
-    from satfault_drake.scenario import load_scenario
+    from satfault_drake.diagram import build_diagram
+    from satfault_drake.scenario import ScenarioError, load_scenario
     from satfault_drake.simulate import run_simulation
 
     diagrams = Path(args.diagrams) if args.diagrams else files.bundled_dir()
@@ -977,6 +990,11 @@ def cmd_golden(args: argparse.Namespace) -> int:
     for name in names:
         if not (diagrams / f"{name}.yaml").is_file():
             raise CliError(f"{name}: no scenario {diagrams / (name + '.yaml')}")
+    if args.update and args.backend:
+        raise CliError(
+            "--backend: only for checking; --update makes the goldens with each scenario's own "
+            "backend"
+        )
     if args.update:
         golden.update_goldens(names, diagrams, golden_dir)
         print(f"goldens in {golden_dir}: {golden.total_size(golden_dir) / 1e3:.0f} kB in all")
@@ -988,9 +1006,19 @@ def cmd_golden(args: argparse.Namespace) -> int:
                 f"{name}: no golden {golden.golden_path(name, golden_dir)}; "
                 "make it with satfault golden --update"
             )
-        result = run_simulation(load_scenario(diagrams / f"{name}.yaml"))
+        over = {"backend": args.backend} if args.backend else {}
+        scenario = load_scenario(diagrams / f"{name}.yaml", overrides=over)
+        try:
+            built = build_diagram(scenario)
+        except ScenarioError as e:
+            if not args.backend:
+                raise
+            print(f"{name}: not run on backend {args.backend}: {e}")  # (the arm refuses it)
+            continue
+        result = run_simulation(scenario, built=built)
         passed, report = golden.check_golden(name, result.log, golden.load_golden(name, golden_dir))
-        print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}")
+        on = f" (backend {args.backend})" if args.backend else ""
+        print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}{on}")
         if not passed:
             print(report)
             failed.append(name)

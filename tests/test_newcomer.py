@@ -112,6 +112,40 @@ def test_golden_update_leaves_an_unchanged_golden_untouched(tmp_path, capsys):
     assert len(golden.load_golden(name, goldens)["t"]) == 4  # 0, 0.1, 0.2, 0.3 s
 
 
+def test_golden_checks_the_runs_on_another_backend(tmp_path):
+    from satfault_drake.cli import GOLDEN_BACKENDS
+    from satfault_drake.scenario import BACKENDS
+
+    assert GOLDEN_BACKENDS == BACKENDS
+    diagrams, goldens = tmp_path / "diagrams", tmp_path / "golden"
+    diagrams.mkdir()
+    name = "fig3_proposed_sat_fault"
+    text = scenario_path(name).read_text().replace("duration: 30.0", "duration: 0.5")
+    (diagrams / f"{name}.yaml").write_text(text)
+    arm = "iiwa14_law2_sat_fault"  # a 7-joint arm: a numeric regressor, no fused backends
+    (diagrams / f"{arm}.yaml").write_text(scenario_path(arm).read_text())
+    golden.update_goldens([name], diagrams, goldens)
+    shutil.copy(ROOT / "tests" / "golden" / f"{arm}.npz", goldens)
+    where = ["--diagrams", diagrams, "--golden-dir", goldens]
+    checked = satfault("golden", name, "--backend", "compiled", *where)
+    assert checked.returncode == 0, checked.stderr
+    assert checked.stdout == f"{name}: matches its golden (backend compiled)\n"
+    refused = satfault("golden", arm, "--backend", "fused", *where)
+    assert refused.returncode == 0, refused.stderr
+    assert refused.stdout.startswith(f"{arm}: not run on backend fused: backend: 'fused' is not")
+    # Against a golden of other gains, the compiled run differs: exit 1, the report.
+    (diagrams / f"{name}.yaml").write_text(text.replace("K_s: [5.0, 5.0]", "K_s: [6.0, 6.0]"))
+    differs = satfault("golden", name, "--backend", "compiled", *where)
+    assert differs.returncode == 1
+    assert f"{name}: DIFFERS from its golden (backend compiled)" in differs.stdout
+    # --update makes the goldens with each scenario's own backend only.
+    before = (goldens / f"{name}.npz").read_bytes()
+    update = satfault("golden", name, "--update", "--backend", "fused", *where)
+    assert update.returncode == 2
+    assert_one_line_error(update.stderr, "--backend: only for checking")
+    assert (goldens / f"{name}.npz").read_bytes() == before
+
+
 def _fake_programs(folder, names):
     """Programs on a PATH of their own: each logs its arguments to folder/calls and exits 0."""
     folder.mkdir()
