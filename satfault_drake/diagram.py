@@ -119,6 +119,9 @@ TRUE_STATE_READERS = ("lyapunov_monitor", "task_error", "joint_friction", "sensi
 # filter (sampled with the controller), the friction on the plant and the command's delay and
 # DAC (after the hold). The controller's blocks then read ``measured_state`` by name.
 DEVICE_APART = ("sensing", "joint_friction", "actuation")
+# With `sensing`, the log's x and e are the arm's true ones: these "block.port"s, not the
+# controller's measured ones.
+TRUE_LOG_SOURCES = {"x": "task_error.x_true", "e": "task_error.e_true"}
 
 # The signals of the log (README, "The log a run writes"), in the order they are written.
 LOG_SIGNALS = (
@@ -205,7 +208,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         log_sources: dict[str, str] = {}
         if scenario.sensing is not None:  # the controller's blocks read the measured state
             fused = [b if b.name in TRUE_STATE_READERS else _reading_measured(b) for b in fused]
-            log_sources = {"x": "task_error.x_true", "e": "task_error.e_true"}
+            log_sources = TRUE_LOG_SOURCES
         # the readout: the log's signals (J apart, for the run guard)
         controller = fused_system(
             fused,
@@ -282,8 +285,9 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             logged[name] = source.get_output_port()
     loggers = {}
     if "task_error" in systems:  # the true x and e, not the controller's measured ones
-        logged["x"] = systems["task_error"].GetOutputPort("x_true")
-        logged["e"] = systems["task_error"].GetOutputPort("e_true")
+        for name, source in TRUE_LOG_SOURCES.items():
+            block, port = source.split(".")
+            logged[name] = systems[block].GetOutputPort(port)
     if readout is not None:  # the fused controller's inputs; its signals come from them
         logged[FUSED_INPUTS] = systems[FUSED_NAME].GetOutputPort(FUSED_INPUTS)
     for name in ("state", *LOG_SIGNALS[2:], *([FUSED_INPUTS] if readout else [])):

@@ -103,10 +103,12 @@ COMPILED_RUNS = (
     "touch_proposed_sat_fault",
     "two_link_identify_excitation",
 )
-PAPER_RUN_BACKEND = {name: "compiled" for name in COMPILED_RUNS} if compiler() is not None else {}
-# The backend of the suite's other long runs of a scenario (tests/test_mass_scale.py), chosen
-# as for COMPILED_RUNS: overrides to merge.
+# The overrides of those runs, and of the suite's other long runs of a scenario
+# (tests/test_mass_scale.py): the compiled backend, or none without a C compiler.
 LONG_RUN_OVERRIDES = {"backend": "compiled"} if compiler() is not None else {}
+PAPER_RUN_BACKEND = (
+    {name: LONG_RUN_OVERRIDES["backend"] for name in COMPILED_RUNS} if LONG_RUN_OVERRIDES else {}
+)
 
 
 @functools.cache
