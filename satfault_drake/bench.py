@@ -365,7 +365,7 @@ def run_bench(
         "import_s": import_seconds(),
         "rows": rows,
         "targets": _verdicts(rows),
-        "machine": _machine(),
+        "machine": machine(),
     }
 
 
@@ -409,11 +409,14 @@ def _label(row: dict[str, Any]) -> str:
     return row["scenario"] + (f" ({fields})" if fields else "")
 
 
-def _machine() -> dict[str, Any]:
+def machine() -> dict[str, Any]:
+    """The machine a report was measured on: date, CPUs, load, Python, platform."""
+    import datetime
     import os
     import platform
 
     return {
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "cpus": os.cpu_count(),
         "load_average": list(os.getloadavg()),
         "python": platform.python_version(),
@@ -469,7 +472,8 @@ def format_table(report: dict[str, Any]) -> str:
     for v in report["targets"]:
         lines.append(
             f"| {v['measure']} | {v['scenario']} | {v['value']:.3g} | {v['must']} | "
-            f"{'yes' if v['met'] else 'no'} | {v['aim']} | {'yes' if v['aim_met'] else 'no'} |"
+            f"{'met' if v['met'] else 'not yet'} | {v['aim']} | "
+            f"{'met' if v['aim_met'] else 'not yet'} |"
         )
     return "\n".join(lines)
 

@@ -60,6 +60,12 @@ def _default_out_dir(name: str) -> Path:
     return out
 
 
+def _default_out_file(name: str, suffix: str = ".json") -> Path:
+    """A new timestamped file under runs/, for a command whose --out was not given."""
+    folder = _default_out_dir(name)
+    return folder.with_name(folder.name + suffix)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from satfault_drake.checks import pre_run_warnings
     from satfault_drake.diagram import build_diagram
@@ -191,12 +197,37 @@ def _tolerance_arg(text: str) -> float:
     return value
 
 
+def cmd_list(args: argparse.Namespace) -> int:
+    """satfault list: the bundled scenarios, then the sweeps, each with its description."""
+    import yaml
+
+    names = files.bundled_names()
+    sweeps = [n for n in names if n.startswith("sweep_")]
+    width = max(map(len, names), default=0)
+    for title, group in (("scenarios", [n for n in names if n not in sweeps]), ("sweeps", sweeps)):
+        print(f"{title}:")
+        for name in group:
+            data = yaml.safe_load((bundled_dir() / f"{name}.yaml").read_text(encoding="utf-8"))
+            description = data.get("description", "") if isinstance(data, dict) else ""
+            print(f"  {name:<{width}}  {one_line(description, 160)}")
+    return EXIT_OK
+
+
 def cmd_compare(args: argparse.Namespace) -> int:
-    from satfault_drake.compare import compare_logs, format_report
+    from satfault_drake.compare import RELATIVE_SIGNALS, compare_logs, format_report
 
     a, b = read_log(args.a), read_log(args.b)
     per_signal = _parse_signal_tolerances(args.atol_signal)
-    result = compare_logs(a, b, per_signal, args.rtol, default_atol=args.atol)
+    # A signal of the run's own scale (V) reads --atol as relative, unless given its own.
+    relative = {
+        name: max(args.atol, args.rtol)
+        for name in RELATIVE_SIGNALS
+        if name in a and name not in per_signal
+    }
+    per_signal.update(dict.fromkeys(relative, 0.0))
+    result = compare_logs(
+        a, b, per_signal, args.rtol, default_atol=args.atol, rtol_signals=relative
+    )
     print(f"A = {args.a}\nB = {args.b} (reference)\n{format_report(result)}")
     return EXIT_OK if result.passed else EXIT_DIFFERENT
 
@@ -579,7 +610,8 @@ def make_parser() -> argparse.ArgumentParser:
         type=_tolerance_arg,
         default=0.0,
         metavar="X",
-        help="absolute tolerance of every signal in SI units (default 0: equal)",
+        help="absolute tolerance of every signal in SI units (default 0: equal); V, whose "
+        "scale is the run's own (e^{K|xi|}), reads it as relative unless --atol-signal V=X",
     )
     compare.add_argument(
         "--atol-signal",
@@ -725,6 +757,16 @@ def make_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar, no result line")
     sweep.set_defaults(func=cmd_sweep)
 
+    listing = _subparser(
+        sub,
+        "list",
+        "list the bundled scenarios and sweeps, each with its description",
+        "Lists the scenario and sweep files bundled with the package, by the name that every "
+        "SCENARIO (and sweep) argument takes, each with its one-line description.",
+        "examples:\n  satfault list",
+    )
+    listing.set_defaults(func=cmd_list)
+
     gold = _subparser(
         sub,
         "golden",
@@ -780,7 +822,7 @@ def make_parser() -> argparse.ArgumentParser:
         "the five "
         "paper scenarios as their files give them (30 s), with the same rows, 5 repeats. "
         "Progress goes to stderr.",
-        "examples:\n  satfault bench --out runs/bench.json\n"
+        "examples:\n  satfault bench\n"
         "  satfault bench --full --out runs/bench_full.json\n"
         "  satfault bench fig3_proposed_sat_fault --repeats 5 --out runs/b.json\n"
         "  satfault bench fig3_proposed_sat_fault --set backend=compiled --out runs/b.json\n"
@@ -816,7 +858,11 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="the cost against the arm's size: the proposed run of arms of 2, 3, 6 and 7 joints",
     )
-    bench.add_argument("--out", required=True, metavar="FILE.json", help="the JSON report")
+    bench.add_argument(
+        "--out",
+        metavar="FILE.json",
+        help="the JSON report (default: a new timestamped file under runs/)",
+    )
     bench.add_argument("--force", action="store_true", help="replace an existing --out file")
     bench.set_defaults(func=cmd_bench)
 
@@ -917,7 +963,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         repeats = bench.QUICK_REPEATS if quick else bench.FULL_REPEATS
     if repeats < 1:
         raise CliError(f"--repeats: {repeats} is not allowed; at least 1")
-    out = Path(args.out)
+    out = Path(args.out) if args.out else _default_out_file("bench")
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
     _refuse_existing([out], args.force)
@@ -945,6 +991,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         progress=progress,
         variants=None if args.scenarios else bench.VARIANTS,
     )
+    report["command"] = _command_line()
     bench.write_report(report, out)
     print(bench.format_table(report))
     return EXIT_OK
@@ -957,7 +1004,7 @@ def _bench_arms(args: argparse.Namespace) -> int:
 
     if args.scenarios or args.full:
         raise CliError("--arms: not allowed with scenarios or --full; it runs its own arms")
-    out = Path(args.out)
+    out = Path(args.out) if args.out else _default_out_file("bench-arms")
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
     _refuse_existing([out], args.force)
@@ -967,9 +1014,18 @@ def _bench_arms(args: argparse.Namespace) -> int:
         print(f"satfault bench: {message}", file=sys.stderr, flush=True)
 
     rows = bench.arm_cost_table(bundled_dir(), overrides=overrides, progress=progress)
-    write_atomic(out, json.dumps({"arms": rows, "overrides": overrides}, indent=2) + "\n")
+    report = {"arms": rows, "overrides": overrides, "machine": bench.machine(),
+              "command": _command_line()}  # fmt: skip
+    write_atomic(out, json.dumps(report, indent=2) + "\n")
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
+
+
+def _command_line() -> str:
+    """The command as the user typed it, for a report that says how it was made."""
+    import shlex
+
+    return shlex.join(["satfault", *sys.argv[1:]])
 
 
 def cmd_golden(args: argparse.Namespace) -> int:

@@ -26,6 +26,11 @@ from satfault_drake.files import BadInput
 # Two time grids are the same when their samples differ by no more than this [s].
 GRID_ATOL = 1e-9
 
+# Signals whose scale is the run's own, read relatively by `satfault compare`: the Lyapunov
+# function V holds e^{K‖ξ‖} (K = 100 in the paper's gains), so it spans tens of decades over a
+# run, and an absolute tolerance meant for q or τ says nothing of it.
+RELATIVE_SIGNALS = ("V",)
+
 
 class LogMismatchError(BadInput):
     """Two logs that cannot be compared (different signals, shapes or time grids)."""
@@ -195,16 +200,29 @@ def compare_logs(
     rtol: float = 0.0,
     *,
     default_atol: float = 0.0,
+    rtol_signals: Mapping[str, float] | None = None,
 ) -> CompareResult:
     """Compares log ``a`` with the reference log ``b``, signal by signal.
 
-    ``atol`` is one absolute tolerance for every signal, or a mapping from signal name to its
-    tolerance (signals it leaves out get ``default_atol``; a name that is not a signal is an
-    error). ``rtol`` is relative to ``|b|``. Raises :class:`LogMismatchError` when the logs have
-    different signals, shapes or time grids, or a tolerance is negative or not finite.
+    Args:
+        a: The log to check, signal name to array, with its time grid ``t``.
+        b: The reference log, with the same signals, shapes and time grid.
+        atol: One absolute tolerance for every signal, or a mapping from signal name to its
+            tolerance (signals it leaves out get ``default_atol``).
+        rtol: A tolerance relative to ``|b|``, for every signal.
+        default_atol: The absolute tolerance of the signals ``atol`` leaves out.
+        rtol_signals: Relative tolerances of single signals, in place of ``rtol``.
+
+    Returns:
+        The per-signal differences; ``passed`` when every signal is within its tolerance.
+
+    Raises:
+        LogMismatchError: The logs have different signals, shapes or time grids, a tolerance
+            names a signal the logs lack, or a tolerance is negative or not finite.
     """
-    if not (math.isfinite(rtol) and rtol >= 0):
-        raise LogMismatchError(f"rtol: {rtol!r}; must be finite and >= 0")
+    for label, value in [("rtol", rtol), *(rtol_signals or {}).items()]:
+        if not (math.isfinite(value) and value >= 0):
+            raise LogMismatchError(f"rtol of {label}: {value!r}; must be finite and >= 0")
     t = _check_grids(a, b)
     names_a = [k for k in a if k != "t"]
     names_b = [k for k in b if k != "t"]
@@ -218,8 +236,13 @@ def compare_logs(
             parts.append(f"only in B: {', '.join(only_b)}")
         raise LogMismatchError(f"different signals ({'; '.join(parts)})")
     tol = _tolerance(atol, default_atol, names_a)
+    relative = dict(rtol_signals or {})
+    unknown = sorted(set(relative) - set(names_a))
+    if unknown:
+        raise LogMismatchError(f"relative tolerance for unknown signal(s) {', '.join(unknown)}")
     signals = {
-        name: _compare_signal(name, a[name], b[name], t, tol[name], rtol) for name in names_a
+        name: _compare_signal(name, a[name], b[name], t, tol[name], relative.get(name, rtol))
+        for name in names_a
     }
     return CompareResult(signals=signals, n_samples=int(t.size))
 

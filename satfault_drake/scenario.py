@@ -728,6 +728,11 @@ def _check_raw(data: Any, schema: Any, path: str) -> None:
         for key, value in data.items():
             full = f"{path}.{key}" if path else str(key)
             if key not in fields:
+                if not path and schema is Scenario and {"scenarios", "axes"} & set(data):
+                    raise ScenarioError(
+                        "this is a sweep file (it has scenarios: and axes:), not a scenario; "
+                        "run it with `satfault sweep FILE`"
+                    )
                 allowed = ", ".join(fields)
                 raise ScenarioError(f"{full}: unknown field; allowed here: {allowed}")
             _check_raw(value, fields[key], full)

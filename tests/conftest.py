@@ -15,6 +15,7 @@ import functools
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -258,3 +259,48 @@ def assert_backends_agree(case: str, backends: tuple[str, str], duration: float)
             np.testing.assert_allclose(
                 b[signal], a[signal], rtol=0, atol=atol[signal], err_msg=signal
             )
+
+
+class _Progress:
+    """A progress line with an estimate of the time left, every PERIOD_S on the controller.
+
+    The estimate is linear in the tests done; the slowest tests run first, so it errs long at
+    the start and shortens as the run goes on.
+    """
+
+    PERIOD_S = 30.0
+
+    def __init__(self, config) -> None:
+        self.reporter = config.pluginmanager.get_plugin("terminalreporter")
+        self.total = 0
+        self.done = 0
+        self.start = time.monotonic()
+        self.last = self.start
+
+    def pytest_collection_finish(self, session) -> None:
+        self.total = max(self.total, len(session.items))
+
+    @pytest.hookimpl(optionalhook=True)
+    def pytest_xdist_node_collection_finished(self, node, ids) -> None:
+        self.total = max(self.total, len(ids))
+
+    def pytest_runtest_logreport(self, report) -> None:
+        if report.when != "teardown":
+            return
+        self.done += 1
+        now = time.monotonic()
+        if now - self.last < self.PERIOD_S or not self.total or self.reporter is None:
+            return
+        self.last = now
+        elapsed = now - self.start
+        left = elapsed / self.done * max(self.total - self.done, 0)
+        self.reporter.write_line(
+            f"progress: {self.done} of {self.total} tests in {elapsed:.0f} s; "
+            f"about {left / 60:.1f} min left"
+        )
+
+
+def pytest_configure(config):
+    # On the controller only (not on an xdist worker), and not with -q -q.
+    if not hasattr(config, "workerinput") and config.getoption("verbose") > -2:
+        config.pluginmanager.register(_Progress(config), "satfault-progress")

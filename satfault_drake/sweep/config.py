@@ -406,8 +406,14 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
     files, scenarios = [], []
     for i, name in enumerate(cfg.scenarios):
         file = (base_dir / name).resolve()
-        if not file.is_file():
-            raise _err(f"scenarios[{i}]", name, f"no such scenario file ({one_line(file, 200)})")
+        if not file.is_file():  # a bundled scenario's name, as on the command line
+            bundled = scenario_file(name) if Path(name).name == name else None
+            if bundled is None:
+                raise _err(
+                    f"scenarios[{i}]", name,
+                    f"no such scenario file ({one_line(file, 200)}), nor a bundled scenario",
+                )  # fmt: skip
+            file = bundled.resolve()
         try:
             scenario = load_scenario(file, overrides=overrides)
         except ScenarioError as e:

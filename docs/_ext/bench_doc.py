@@ -1,0 +1,53 @@
+"""The performance page's table, made from the bench's JSON files in ``docs/bench/``.
+
+Each ``docs/bench/*.json`` is a report written by ``satfault bench --out``; at build time it
+becomes ``docs/_generated/bench_NAME.md``: the command, the date and the machine it records,
+and its table as ``satfault bench`` prints it. The page includes those files, so a number on
+it is one the bench measured.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from satfault_drake import bench
+
+
+def render(report: dict[str, Any]) -> str:
+    """One report as Markdown: how it was measured, then the bench's own table."""
+    machine = report.get("machine", {})
+    load = ", ".join(f"{x:.2f}" for x in machine.get("load_average", ()))
+    head = [
+        f"Measured on {machine.get('date', 'an unrecorded date')} with",
+        "",
+        "```bash",
+        report.get("command", "satfault bench"),
+        "```",
+        "",
+        f"on {machine.get('cpus', '?')} CPUs ({machine.get('platform', '?')}, Python "
+        f"{machine.get('python', '?')}), load average {load} when the bench started.",
+        "",
+    ]
+    if "arms" in report:
+        table = bench.format_arm_cost_table(report["arms"])
+    else:
+        table = bench.format_table(report)
+    return "\n".join(head) + table + "\n"
+
+
+def _generate(app: Any) -> None:
+    docs = Path(app.srcdir)
+    out = docs / "_generated"
+    out.mkdir(exist_ok=True)
+    for path in sorted((docs / "bench").glob("*.json")):
+        report = json.loads(path.read_text())
+        if "rows" not in report and "arms" not in report:
+            continue  # not a bench report (suite.json: the test suite's time)
+        (out / f"bench_{path.stem}.md").write_text(render(report))
+
+
+def setup(app: Any) -> dict[str, Any]:
+    app.connect("builder-inited", _generate)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
