@@ -1,7 +1,7 @@
 """The ``satfault`` command.
 
     satfault run fig3_proposed_sat_fault --out runs/fig3      (a bundled scenario, or a file)
-    satfault run ideal --set actuator.u_max=[20,20] --set duration=10
+    satfault run ideal --set actuator.delta=0.2 --set duration=10
     satfault compare runs/a runs/b --atol 1e-9 --atol-signal V=1e-6
     satfault figures --out runs/figures       (or --from RUNS_DIR to re-plot prepared runs)
     satfault plot runs/fig3                   (a quick look: runs/fig3/quick_look.png)
@@ -563,7 +563,7 @@ def make_parser() -> argparse.ArgumentParser:
         "resolved DIR/scenario.yaml (which reruns it exactly). Exit status: 0 completed, "
         "2 bad input, 3 stopped early.",
         "examples:\n"
-        "  satfault run ideal --out runs/ideal --set actuator.u_max=[20,20]\n"
+        "  satfault run ideal --out runs/ideal --set duration=10\n"
         '  satfault run fig3_proposed_sat_fault --set "actuator.u_max[1]=10" --quiet',
     )
     run.add_argument("scenario", help="a scenario file or a bundled scenario's name")
