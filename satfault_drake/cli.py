@@ -20,6 +20,7 @@ import argparse
 import datetime as _dt
 import json
 import math
+import os
 import sys
 import textwrap
 from collections.abc import Callable
@@ -32,10 +33,12 @@ from satfault_drake import files
 from satfault_drake.files import (
     BadInput,
     bundled_dir,
+    check_output_file,
     check_output_folder,
     one_line,
     parse_set,
     read_log,
+    safe_name,
     scenario_file,
     signals_as_interrupt,
     write_all_atomic,
@@ -46,15 +49,18 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from satfault_drake.scenario import Scenario
+    from satfault_drake.simulate import RunResult
 
 EXIT_OK, EXIT_DIFFERENT, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 1, 2, 3
 
 
 def _default_out_dir(name: str) -> Path:
+    """runs/STAMP-NAME: the name made one safe folder name first (files.safe_name), so a
+    scenario's name never leads out of runs/."""
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    base = Path("runs") / f"{stamp}-{name}"
+    base = Path("runs") / f"{stamp}-{safe_name(name)}"
     out, k = base, 1
-    while out.exists():
+    while os.path.lexists(out):
         k += 1
         out = base.with_name(f"{base.name}-{k}")
     return out
@@ -64,12 +70,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from satfault_drake.checks import pre_run_warnings
     from satfault_drake.diagram import build_diagram
     from satfault_drake.scenario import load_scenario
-    from satfault_drake.simulate import run_simulation, write_run
+    from satfault_drake.simulate import run_simulation
 
     scenario = load_scenario(args.scenario, overrides=parse_set(args.set))
     out = Path(args.out) if args.out else _default_out_dir(scenario.name)
     source = scenario_file(args.scenario)
-    check_output_folder(out, args.force, inputs=[source] if source else [])  # before the work
+    inputs = [source] if source else []
+    check_output_folder(out, args.force, inputs=inputs)  # before the work (resolved)
     built = build_diagram(scenario)
     warnings = pre_run_warnings(scenario, built.robot)
     for warning in warnings:
@@ -77,7 +84,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     show = not args.quiet and sys.stderr.isatty()
     with signals_as_interrupt():  # SIGTERM, SIGHUP: interrupted like Ctrl-C, the log kept
         result = run_simulation(scenario, progress=show, built=built, warnings=warnings)
-    write_run(result, out, force=args.force)
+    _write_run_folder(result, out, args.force, inputs)
     s = result.summary
     m = s["metrics"]
     if s["status"] != "completed":
@@ -116,15 +123,37 @@ class _UsageError(CliError):
     """A command line argparse refused."""
 
 
-def _refuse_existing(paths: list[Path], force: bool, option: str = "--out") -> None:
-    for path in paths:
-        if path.exists() and path.is_dir():
-            raise CliError(f"{option} {path}: is a folder, expected a file name")
-    existing = [p for p in paths if p.exists()]
+def _write_run_folder(result: RunResult, out: Path, force: bool, inputs: list[Path]) -> Path:
+    """write_run into ``out`` (checked again, in the command's words: another run may have
+    written there while this one ran); returns the folder written, resolved."""
+    from satfault_drake.simulate import write_run
+
+    resolved = check_output_folder(out, force, inputs=inputs)
+    try:
+        write_run(result, resolved, force=force)
+    except FileExistsError:  # filled in the instant between the check and the rename
+        raise CliError(
+            f"--out {one_line(out, 200)}: another run wrote there while this one ran; allowed: "
+            "another --out, or --force to replace that run"
+        ) from None
+    return resolved
+
+
+def _refuse_existing(
+    paths: list[Path], force: bool, option: str = "--out", suffixes: tuple[str, ...] = ()
+) -> list[Path]:
+    """Output files checked before the work (files.check_output_file); returns them resolved.
+
+    Each path is resolved (``..`` and links of its folders) before it is looked at, so the
+    file checked is the file written.
+    """
+    resolved = [check_output_file(p, True, option, suffixes=suffixes) for p in paths]
+    existing = [p for p, r in zip(paths, resolved, strict=True) if os.path.lexists(r)]
     if existing and not force:
-        names = ", ".join(str(p) for p in existing)
+        names = ", ".join(one_line(p, 200) for p in existing)
         verb = "exists" if len(existing) == 1 else "exist"
         raise CliError(f"{option}: {names} already {verb}; use --force to replace")
+    return resolved
 
 
 # The signals of the log format the figures draw.
@@ -258,9 +287,7 @@ def _touch_figures(args: argparse.Namespace) -> int:
     from satfault_drake.plotting import fig_touch_experiment, scenario_caption
 
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out}: exists and is not a folder")
-    _refuse_existing([out / name for name in TOUCH_FIGURE_RUNS], args.force)
+    targets = _refuse_existing([out / name for name in TOUCH_FIGURE_RUNS], args.force)
     figures = {}
     for fig_name, run_name in TOUCH_FIGURE_RUNS.items():
         if args.from_dir is not None:
@@ -278,7 +305,7 @@ def _touch_figures(args: argparse.Namespace) -> int:
             )
             save = Path(args.save_runs) / run_name if args.save_runs else None
             if save is not None:
-                check_output_folder(save, args.force, option="--save-runs")
+                save = check_output_folder(save, args.force, option="--save-runs")
             print(f"satfault: running {run_name} ({scenario.duration:g} s)...", file=sys.stderr)
             result = run_simulation(scenario, progress=sys.stderr.isatty())
             if result.summary["status"] == "interrupted":
@@ -291,8 +318,10 @@ def _touch_figures(args: argparse.Namespace) -> int:
         figures[fig_name] = fig_touch_experiment(
             log, scenario.actuator.u_max, f"Fig. {number} (simulated): {scenario_caption(scenario)}"
         )
-    for path in write_all_atomic({out / n: _png_writer(f) for n, f in figures.items()}):
-        print(path)
+    pngs = {t: _png_writer(figures[t.name]) for t in targets}
+    write_all_atomic(pngs, replace=args.force)
+    for name in TOUCH_FIGURE_RUNS:
+        print(out / name)
     return EXIT_OK
 
 
@@ -300,10 +329,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
     if getattr(args, "touch", False):
         return _touch_figures(args)
     out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise CliError(f"--out {out}: exists and is not a folder")
-    targets = [out / name for name in FIGURE_FILES]
-    _refuse_existing(targets, args.force)
+    targets = _refuse_existing([out / name for name in FIGURE_FILES], args.force)
     runs: dict[str, tuple[dict[str, np.ndarray], Scenario]] = {}
     if args.from_dir is not None:
         root = Path(args.from_dir)
@@ -326,10 +352,10 @@ def cmd_figures(args: argparse.Namespace) -> int:
         folder = paper_scenarios_dir()
         scenarios = {k: load_scenario(folder / f"{n}.yaml") for k, n in FIGURE_RUNS.items()}
         save = Path(args.save_runs) if args.save_runs else None
+        saves = {}
         if save is not None:
             for name in FIGURE_RUNS.values():
-                d = save / name
-                check_output_folder(d, args.force, option="--save-runs")
+                saves[name] = check_output_folder(save / name, args.force, option="--save-runs")
         for key, scenario in scenarios.items():
             print(
                 f"satfault: running {scenario.name} ({scenario.duration:g} s simulated)...",
@@ -340,12 +366,12 @@ def cmd_figures(args: argparse.Namespace) -> int:
                 raise KeyboardInterrupt  # run_simulation stops quietly; stop the command too
             _warn_if_stopped(scenario.name, result.summary)
             if save is not None:
-                write_run(result, save / scenario.name, force=args.force)
+                write_run(result, saves[scenario.name], force=args.force)
             runs[key] = (result.log, scenario)
     figures = _paper_figures(runs)
-    written = write_all_atomic({out / name: _png_writer(fig) for name, fig in figures.items()})
-    for path in written:
-        print(path)
+    write_all_atomic({t: _png_writer(figures[t.name]) for t in targets}, replace=args.force)
+    for name in FIGURE_FILES:
+        print(out / name)
     return EXIT_OK
 
 
@@ -364,7 +390,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     fmt = out.suffix.lstrip(".").lower()
     if fmt not in PLOT_FORMATS:
         raise CliError(f"--out {out}: unknown image type; allowed: .png, .pdf, .svg")
-    _refuse_existing([out], args.force)
+    (target,) = _refuse_existing([out], args.force)
     log, scenario, summary = _read_run(run_dir)
     _warn_if_stopped(str(run_dir), summary)
     try:
@@ -374,7 +400,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             f"{run_dir}: its log does not fit its scenario.yaml ({type(e).__name__}: "
             f"{one_line(e, 120)})"
         ) from None
-    write_all_atomic({out: lambda f: fig.savefig(f, format=fmt, dpi=120)})
+    write_all_atomic({target: lambda f: fig.savefig(f, format=fmt, dpi=120)}, replace=args.force)
     print(out)
     return EXIT_OK
 
@@ -390,11 +416,11 @@ def cmd_diagram(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".svg":
         raise CliError(f"--out {out}: expected a file name ending in .svg")
-    _refuse_existing([out], args.force)
+    (target,) = _refuse_existing([out], args.force)
     scenario = load_scenario(args.scenario)  # the input first: a missing file is its error
     dot_program()  # then, before building anything, a missing graphviz
     svg = render_svg(block_diagram_dot(scenario))
-    write_all_atomic({out: lambda f: f.write(svg)})
+    write_all_atomic({target: lambda f: f.write(svg)}, replace=args.force)
     print(out)
     return EXIT_OK
 
@@ -406,7 +432,9 @@ def cmd_diagram(args: argparse.Namespace) -> int:
 def cmd_animate(args: argparse.Namespace) -> int:
     from satfault_drake.animate import animate_run
 
-    out = animate_run(args.log_dir, args.out, force=args.force)
+    out = Path(args.out) if args.out else Path(args.log_dir) / "animation.html"
+    (target,) = _refuse_existing([out], args.force, suffixes=(".html", ".htm"))
+    animate_run(args.log_dir, target, force=args.force)
     print(out)
     return EXIT_OK
 
@@ -439,7 +467,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
-    _refuse_existing([out], args.force)
+    (target,) = _refuse_existing([out], args.force)
     result = identify_run(
         args.run_dir,
         args.scenario,
@@ -452,7 +480,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
         start=args.start,
         max_condition=args.max_condition,
     )
-    write_json(result, out, force=args.force)
+    write_json(result, target, force=args.force)
     print(
         f"{args.run_dir}: {result.method} form, {result.rows} rows, condition "
         f"{result.condition:.3g}, residual RMS {result.residual_rms:.3g} "
@@ -945,7 +973,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         progress=progress,
         variants=None if args.scenarios else bench.VARIANTS,
     )
-    bench.write_report(report, out)
+    (target,) = _refuse_existing([out], args.force)  # again: a file made while it ran is kept
+    bench.write_report(report, target)
     print(bench.format_table(report))
     return EXIT_OK
 
@@ -960,14 +989,15 @@ def _bench_arms(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
-    _refuse_existing([out], args.force)
+    (target,) = _refuse_existing([out], args.force)
     overrides = parse_set(args.set)
 
     def progress(message: str) -> None:
         print(f"satfault bench: {message}", file=sys.stderr, flush=True)
 
     rows = bench.arm_cost_table(bundled_dir(), overrides=overrides, progress=progress)
-    write_atomic(out, json.dumps({"arms": rows, "overrides": overrides}, indent=2) + "\n")
+    report = json.dumps({"arms": rows, "overrides": overrides}, indent=2) + "\n"
+    write_atomic(target, report, replace=args.force)
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
 
@@ -979,7 +1009,7 @@ def cmd_golden(args: argparse.Namespace) -> int:
     from satfault_drake.simulate import run_simulation
 
     diagrams = Path(args.diagrams) if args.diagrams else files.bundled_dir()
-    golden_dir = Path(args.golden_dir)
+    golden_dir = files.resolve_output(args.golden_dir, "--golden-dir")
     if not golden_dir.is_dir():
         raise CliError(
             f"--golden-dir {golden_dir}: no such folder; satfault golden needs a source "
@@ -988,6 +1018,11 @@ def cmd_golden(args: argparse.Namespace) -> int:
         )
     names = args.names or golden.scenario_names(diagrams)
     for name in names:
+        if not files.is_plain_name(name):
+            raise CliError(
+                f"{one_line(files.excerpt(name), 200)}: not a scenario name; allowed: the stem "
+                "of a file in --diagrams (one name: no folder, no '..')"
+            )
         if not (diagrams / f"{name}.yaml").is_file():
             raise CliError(f"{name}: no scenario {diagrams / (name + '.yaml')}")
     if args.update and args.backend:

@@ -90,6 +90,186 @@ def not_allowed(field: str, value: object, allowed: str) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# Output paths: every command's output path goes through :func:`resolve_output` before any
+# check or decision, so the path checked is the path written.
+
+# Longest name written inside an output folder (a sweep's kept results-replaced-...csv), in
+# bytes: an output folder leaves room for it under the system's limit on a path's length.
+INNER_NAME_BYTES = 64
+# Longest scenario name kept in a default run folder's name, in bytes (the rest is cut).
+SAFE_NAME_BYTES = 64
+
+
+def _limits(folder: Path) -> tuple[int, int]:
+    """The system's longest name and longest path in ``folder``, in bytes (255, 4096 if unknown)."""
+    name_max, path_max = 255, 4096
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        name_max = os.pathconf(folder, "PC_NAME_MAX")
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        path_max = os.pathconf(folder, "PC_PATH_MAX")
+    return name_max, path_max
+
+
+def _control_character(text: str) -> str | None:
+    return next((c for c in text if ord(c) < 32 or 127 <= ord(c) < 160), None)
+
+
+def resolve_output(path: str | Path, option: str = "--out", *, inner: int = 0) -> Path:
+    """An output path as the system will find it: absolute, its folders' ``..`` and links resolved.
+
+    The last name is kept as it is (a link there is seen as a link, never followed); a last
+    name ``.`` or ``..`` is resolved with the rest. ``..`` after a folder that does not exist
+    yet goes back up that folder (``nothere/../x`` is ``x``). Checked, writing nothing: the text
+    (no NUL, no control character such as a newline, UTF-8); every folder on the way (a link
+    that leads nowhere or into a loop, or a file where a folder must be, is refused); each name
+    to be made at most the system's longest name, and the whole path, with room for ``inner``
+    more bytes of names inside it, at most its longest path.
+
+    Args:
+        path: the path as the user gave it.
+        option: the option the messages name (``--out``); empty for the path alone.
+        inner: the length of the longest name the output will hold (an output folder's files).
+
+    Returns:
+        The resolved absolute path.
+
+    Raises:
+        BadInput: one line naming ``option`` and the path as given.
+    """
+    text = os.fsdecode(path) if isinstance(path, bytes) else os.fspath(path)
+    shown = one_line(excerpt(text, 200) if _control_character(text) else text, 200)
+    head = f"{option} {shown}" if option else shown
+
+    def refuse(what: str, allowed: str) -> BadInput:
+        return BadInput(f"{head}: {what}; allowed: {allowed}")
+
+    if not text:
+        raise refuse("is empty", "a path")
+    if "\0" in text:
+        raise refuse("holds a NUL byte", "a path of printable characters")
+    if (c := _control_character(text)) is not None:
+        raise refuse(f"holds the control character {c!r}", "a path of printable characters")
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise refuse("holds bytes that are not UTF-8", "a path of UTF-8 text") from None
+    given = Path(text)
+    parts = list(given.parts)
+    if given.is_absolute():
+        current, parts = Path(parts[0]), parts[1:]
+    else:
+        current = Path(os.path.realpath(os.getcwd()))
+    last = parts.pop() if parts and parts[-1] not in (".", "..") else None
+    base = current  # the deepest folder that exists on the way
+    new: list[str] = []  # the names after it, to be made
+    for name in parts:
+        if name == "..":
+            current = current.parent
+            if new:
+                new.pop()
+            else:
+                base = current
+            continue
+        step = current / name
+        if new:
+            current = step
+            new.append(name)
+        elif step.is_symlink():
+            try:
+                current = Path(os.path.realpath(step, strict=True))
+            except OSError as e:
+                why = "a symlink loop" if e.errno == errno.ELOOP else "a symlink leading nowhere"
+                raise refuse(
+                    f"{excerpt(str(step))} is {why}", "a path through existing folders"
+                ) from None
+            if not current.is_dir():
+                raise refuse(f"{excerpt(str(step))} is not a folder", "a path under a folder")
+            base = current
+        elif step.exists():
+            if not step.is_dir():
+                raise refuse(f"{excerpt(str(step))} is not a folder", "a path under a folder")
+            current = base = step
+        else:
+            current = step
+            new.append(name)
+    result = current if last is None else current / last
+    if last is not None and not new and not os.path.lexists(result):
+        new.append(last)
+    name_max, path_max = _limits(base)
+    for name in new:
+        size = len(os.fsencode(name))
+        if size > name_max:
+            raise refuse(
+                f"the name {excerpt(name, 40)} is {size} bytes",
+                f"names of at most {name_max} bytes",
+            )
+    size = len(os.fsencode(str(result))) + (1 + inner if inner else 0)
+    if size >= path_max:
+        raise refuse(
+            f"is {size} bytes long as the system finds it ({excerpt(str(result), 60)})",
+            f"a path of fewer than {path_max} bytes in all",
+        )
+    return result
+
+
+def check_output_file(
+    path: str | Path, force: bool, option: str = "--out", *, suffixes: Sequence[str] = ()
+) -> Path:
+    """Checks the path of an output file before any work, writing nothing; returns it resolved.
+
+    Refused with one line naming ``option`` and the path as given (:class:`BadInput`): what
+    :func:`resolve_output` refuses; a name not ending in one of ``suffixes`` (when given); a
+    folder; anything existing there (a file, a link, even one leading nowhere) unless
+    ``force``, which replaces the file or the link itself, never a link's target; a place
+    that is not a writable folder.
+    """
+    resolved = resolve_output(path, option)
+    shown = one_line(path, 200)
+    if suffixes and resolved.suffix.lower() not in suffixes:
+        raise BadInput(
+            f"{option} {shown}: is not allowed; a file name ending in {' or '.join(suffixes)}"
+        )
+    if resolved.is_dir() and not resolved.is_symlink():
+        raise BadInput(f"{option} {shown}: is a folder, expected a file name")
+    if os.path.lexists(resolved) and not force:
+        raise BadInput(f"{option} {shown}: already exists; use --force to replace it")
+    parent = next(p for p in (resolved.parent, *resolved.parents) if p.exists())
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BadInput(f"{option} {shown}: {one_line(parent, 200)} is not writable")
+    return resolved
+
+
+def safe_name(name: str, default: str = "run") -> str:
+    """A name (a scenario's, a sweep's) made one safe folder name.
+
+    Letters, digits and ``._+=-`` are kept, every other run of characters (``/``, ``\\``,
+    spaces, control characters...) becomes ``_``; dots and dashes at the start are dropped
+    (no ``..``, no hidden name, no name read as an option), dots at the end too; the result is
+    cut to :data:`SAFE_NAME_BYTES` bytes. ``default`` when nothing is left.
+    """
+    text = re.sub(r"[^\w.+=-]+|\.{2,}", "_", name).strip("_").lstrip(".-").rstrip(".")
+    raw = text.encode("utf-8", "replace")[:SAFE_NAME_BYTES]
+    text = raw.decode("utf-8", "ignore").rstrip(".")
+    return text or default
+
+
+def is_plain_name(name: str) -> bool:
+    """Whether ``name`` is one name (no folder, no ``..``, no control character, UTF-8)."""
+    try:
+        name.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return (
+        name not in ("", ".", "..")
+        and "/" not in name
+        and os.sep not in name
+        and "\0" not in name
+        and _control_character(name) is None
+        and len(name.encode("utf-8")) <= 255
+    )
+
+
+# --------------------------------------------------------------------------------------------
 # Atomic writes.
 
 Content = bytes | str | Callable[[BinaryIO], Any]
@@ -102,11 +282,45 @@ def _file_mode() -> int:
     return 0o666 & ~mask
 
 
-def _write_temporary(path: Path, content: Content) -> Path:
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+# The temporary file of a write of ``NAME``: ``.NAME.satfault-XXXXXXXX.tmp`` (a fresh X each
+# time), locked with flock while its writer lives. A writer killed before its rename (kill -9,
+# power loss) leaves it; the next write into that folder removes it (:func:`clean_temporaries`).
+_TMP_MARK = ".satfault-"
+_TMP_RE = re.compile(r"\..+\.satfault-[a-z0-9_]{8}\.tmp", re.S)
+# Longest part of an output's name its hidden names (temporary files and folders) keep, in
+# bytes: a longer name is cut and a hash of it added, so a hidden name never exceeds the
+# system's limit on names when the output's own name does not.
+_HIDDEN_NAME_BYTES = 100
+
+
+def _hidden_stem(name: str) -> str:
+    """``name`` as its hidden names hold it: itself, or cut with a hash of it when long."""
+    raw = os.fsencode(name)
+    if len(raw) <= _HIDDEN_NAME_BYTES:
+        return name
+    import hashlib
+
+    cut = os.fsdecode(raw[: _HIDDEN_NAME_BYTES - 9].decode("utf-8", "ignore").encode("utf-8"))
+    return f"{cut}~{hashlib.sha256(raw).hexdigest()[:8]}"
+
+
+def _write_temporary(path: Path, content: Content) -> tuple[Path, int]:
+    """The content written to a fresh temporary file beside ``path``; its path and the open
+    descriptor holding its lock (closed by the caller after the rename)."""
+    import fcntl
+
+    while True:
+        fd, name = tempfile.mkstemp(
+            prefix=f".{_hidden_stem(path.name)}{_TMP_MARK}", suffix=".tmp", dir=path.parent
+        )
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        with contextlib.suppress(OSError):
+            if os.lstat(name).st_ino == os.fstat(fd).st_ino:
+                break
+        os.close(fd)  # a cleaner removed it before it was locked: take another
     tmp = Path(name)
     try:
-        with os.fdopen(fd, "wb") as f:
+        with os.fdopen(os.dup(fd), "wb") as f:
             if isinstance(content, str):
                 f.write(content.encode("utf-8"))
             elif isinstance(content, bytes):
@@ -116,41 +330,133 @@ def _write_temporary(path: Path, content: Content) -> Path:
         os.chmod(tmp, _file_mode())
     except BaseException:
         tmp.unlink(missing_ok=True)
+        os.close(fd)
         raise
-    return tmp
+    return tmp, fd
 
 
-def write_all_atomic(contents: Mapping[Path, Content]) -> list[Path]:
+def clean_temporaries(folder: str | Path) -> list[Path]:
+    """Removes the temporary files of ours a killed writer left in ``folder``; returns them.
+
+    Only regular files named as ours (``.NAME.satfault-XXXXXXXX.tmp``) whose lock nobody holds
+    are removed: never a link, a folder, a file of another name, nor one a live writer is
+    filling. Run by every write into the folder (:func:`write_all_atomic`).
+    """
+    import fcntl
+
+    removed: list[Path] = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    flags = os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0)
+    for entry in entries:
+        if not _TMP_RE.fullmatch(entry.name):
+            continue
+        with contextlib.suppress(OSError):
+            if not entry.is_file(follow_symlinks=False):
+                continue
+            fd = os.open(entry.path, flags)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # OSError: a live writer's
+                if os.lstat(entry.path).st_ino == os.fstat(fd).st_ino:
+                    os.unlink(entry.path)
+                    removed.append(Path(entry.path))
+            finally:
+                os.close(fd)
+    return removed
+
+
+_RENAME_NOREPLACE = 1
+
+
+def _rename_noreplace(src: Path, dst: Path) -> None:
+    """Renames ``src`` to ``dst`` in one step that fails (FileExistsError) when ``dst`` exists."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            fn = ctypes.CDLL(None, use_errno=True).renameat2
+        except (OSError, AttributeError):
+            fn = None
+        if fn is not None:
+            at_fdcwd = -100
+            if fn(at_fdcwd, os.fsencode(src), at_fdcwd, os.fsencode(dst), _RENAME_NOREPLACE) == 0:
+                return
+            err = ctypes.get_errno()
+            if err not in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EOPNOTSUPP):
+                raise OSError(err, os.strerror(err), str(dst))
+    try:
+        os.link(src, dst)  # fails when dst exists, whatever it is
+    except FileExistsError:
+        raise
+    except OSError:  # no hard links here: checked, then renamed
+        if os.path.lexists(dst):
+            raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(dst)) from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
+
+
+def write_all_atomic(contents: Mapping[Path, Content], *, replace: bool = True) -> list[Path]:
     """Writes every file to a temporary file beside it, then renames them all into place.
 
-    A content is bytes, text (written as UTF-8) or a function writing to a binary file. Missing
-    parent folders are made; a failure while writing leaves no output file, no temporary file
-    and no folder it made behind. Returns the paths, in order.
+    A content is bytes, text (written as UTF-8) or a function writing to a binary file. Each
+    path is resolved first (:func:`resolve_output`: ``..`` and links of its folders), missing
+    parent folders are made, and the temporary files of ours that a killed writer left in
+    those folders are removed (:func:`clean_temporaries`). A failure while writing leaves no
+    output file, no temporary file and no folder it made behind. With ``replace`` False an
+    existing file (or link) at a path is never replaced: FileExistsError, and none is written.
+    Returns the paths, in order, as given.
+
+    Raises:
+        BadInput: a path that cannot be an output (see :func:`resolve_output`).
+        FileExistsError: ``replace`` False and a path exists.
     """
     tmps: dict[Path, Path] = {}
+    locks: list[int] = []
     made_dirs: list[Path] = []
+    placed: list[Path] = []
+    targets = [resolve_output(p, "") for p in contents]
     try:
-        for path, content in contents.items():
-            path = Path(path)
+        cleaned: set[Path] = set()
+        for path, content in zip(targets, contents.values(), strict=True):
             missing = [p for p in (path.parent, *path.parent.parents) if not p.exists()]
             path.parent.mkdir(parents=True, exist_ok=True)
             made_dirs.extend(reversed(missing))
-            tmps[path] = _write_temporary(path, content)
+            if path.parent not in cleaned:
+                clean_temporaries(path.parent)
+                cleaned.add(path.parent)
+            tmps[path], fd = _write_temporary(path, content)
+            locks.append(fd)
+        if not replace:
+            for path in tmps:
+                if os.path.lexists(path):
+                    raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), str(path))
         for path, tmp in tmps.items():
-            os.replace(tmp, path)
+            if replace:
+                os.replace(tmp, path)
+            else:
+                _rename_noreplace(tmp, path)
+                placed.append(path)
     except BaseException:
         for tmp in tmps.values():
             tmp.unlink(missing_ok=True)
+        for path in placed:  # new files of this write (replace False): none was there before
+            path.unlink(missing_ok=True)
         for d in reversed(made_dirs):
             with contextlib.suppress(OSError):
                 d.rmdir()
         raise
+    finally:
+        for fd in locks:
+            os.close(fd)
     return [Path(p) for p in contents]
 
 
-def write_atomic(path: str | Path, content: Content) -> Path:
+def write_atomic(path: str | Path, content: Content, *, replace: bool = True) -> Path:
     """Writes one file atomically (see :func:`write_all_atomic`); returns its path."""
-    return write_all_atomic({Path(path): content})[0]
+    return write_all_atomic({Path(path): content}, replace=replace)[0]
 
 
 # The hidden folders beside an output folder ``NAME`` while it is written: the new output is
@@ -201,7 +507,7 @@ def _locked(folder: Path) -> bool:
 
 def _ours(folder: Path, kind: str, name: str) -> str | None:
     """The X of a hidden folder ``.NAME<kind>X`` of ours (a real folder, not a link), or None."""
-    prefix = f".{name}{kind}"
+    prefix = f".{_hidden_stem(name)}{kind}"
     tail = folder.name[len(prefix) :]
     if not folder.name.startswith(prefix) or not re.fullmatch(r"[A-Za-z0-9_]{8}", tail):
         return None
@@ -251,30 +557,44 @@ def recover_folder(out_dir: str | Path) -> list[str]:
 
 
 @contextlib.contextmanager
-def atomic_folder(out_dir: str | Path) -> Iterator[Path]:
+def atomic_folder(out_dir: str | Path, *, replace: bool = True) -> Iterator[Path]:
     """A temporary folder beside ``out_dir`` to fill; put in place of ``out_dir`` at the end.
 
-    An existing ``out_dir`` is replaced (the caller decides whether it may be: see
-    :func:`check_output_folder`); on an error the temporary folder is removed and ``out_dir`` is
-    left as it was. The replacement is one exchange of the two folders where the system has one
-    (Linux), otherwise two renames; a crash at any instant leaves the old output or the new one
-    at ``out_dir``, or hidden folders the next write's :func:`recover_folder` resolves.
+    ``out_dir`` is resolved first (:func:`resolve_output`: ``..`` and the links of its
+    folders), so the folder checked is the folder replaced. An existing ``out_dir`` is replaced
+    (the caller decides whether it may be: see :func:`check_output_folder`); with ``replace``
+    False only a missing or empty one is, in one step, and a folder another writer filled
+    meanwhile is left as it is (FileExistsError). On an error the temporary folder is removed
+    and ``out_dir`` is left as it was. The replacement is one exchange of the two folders where
+    the system has one (Linux), otherwise two renames; a crash at any instant leaves the old
+    output or the new one at ``out_dir``, or hidden folders the next write's
+    :func:`recover_folder` resolves.
     ``out_dir`` a symlink is refused (a write never follows a link).
     """
     import fcntl
 
-    out_dir = Path(out_dir)
+    shown = one_line(out_dir, 200)
+    out_dir = resolve_output(out_dir, "")
     if out_dir.is_symlink():
-        raise BadInput(f"{out_dir}: is a symlink; allowed: a real folder (never written through)")
+        raise BadInput(f"{shown}: is a symlink; allowed: a real folder (never written through)")
     recover_folder(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}{_NEW}", dir=out_dir.parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{_hidden_stem(out_dir.name)}{_NEW}", dir=out_dir.parent))
     tmp.chmod(_folder_mode())  # mkdtemp makes it private; a run folder is an ordinary one
     lock = os.open(tmp, os.O_RDONLY | os.O_DIRECTORY)
     fcntl.flock(lock, fcntl.LOCK_EX)
     try:
         yield tmp
-        if out_dir.is_dir() and _exchange(tmp, out_dir):
+        if not replace:
+            try:  # onto nothing or an empty folder; a folder filled meanwhile is refused
+                os.rename(tmp, out_dir)
+            except OSError as e:
+                if e.errno in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR, errno.EISDIR):
+                    raise FileExistsError(
+                        errno.EEXIST, "exists and is not empty (written meanwhile)", shown
+                    ) from None
+                raise
+        elif out_dir.is_dir() and _exchange(tmp, out_dir):
             shutil.rmtree(tmp, ignore_errors=True)  # now the previous output
         elif out_dir.exists():
             old = tmp.with_name(tmp.name.replace(_NEW, _OLD, 1))
@@ -301,15 +621,19 @@ def check_output_folder(
 ) -> Path:
     """Checks an output folder before any work; writes only :func:`recover_folder`'s repairs.
 
-    Refused with one line naming ``option`` and the user's path (:class:`BadInput`): a symlink;
+    The path is resolved first (:func:`resolve_output`, with room for the folder's files):
+    every check reads the folder the write will replace. Refused with one line naming
+    ``option`` and the user's path (:class:`BadInput`): what :func:`resolve_output` refuses;
+    a folder another run is writing into now (it holds the lock of its hidden new folder); a
+    symlink;
     something not a folder; a folder that is not empty unless ``force``; with ``force``, a
     folder that is not recognisably a previous output of the same command (it must hold
     ``marker`` and nothing but the files ``allowed``); ``.``, ``/``, the working folder or one of
     its ancestors, and a folder holding one of the ``inputs`` (the scenario file); a parent that
-    is not a writable folder. Returns ``out_dir``.
+    is not a writable folder. Returns ``out_dir`` resolved: the path to write.
     """
-    out_dir = Path(out_dir)
     shown = one_line(out_dir, 200)
+    out_dir = resolve_output(out_dir, option, inner=INNER_NAME_BYTES)
 
     def refuse(what: str, allowed_text: str) -> BadInput:
         return BadInput(f"{option} {shown}: {what}; allowed: {allowed_text}")
@@ -331,6 +655,11 @@ def check_output_folder(
                 "a folder of its own, not one holding the scenario",
             )
     recover_folder(out_dir)
+    if _live_writer(out_dir):
+        raise refuse(
+            "another satfault command is writing into it now",
+            "a folder nobody writes into (wait for that command to end, or give another path)",
+        )
     if out_dir.exists():
         if not out_dir.is_dir():
             raise refuse("is not a folder", "a new or empty folder, or a previous run folder")
@@ -361,6 +690,15 @@ def check_output_folder(
     if not os.access(parent, os.W_OK | os.X_OK):
         raise refuse(f"{one_line(parent, 200)} is not writable", "a writable place")
     return out_dir
+
+
+def _live_writer(out_dir: Path) -> bool:
+    """Whether a live writer holds a hidden new folder of ``out_dir`` (:func:`atomic_folder`)."""
+    with contextlib.suppress(OSError):
+        for entry in out_dir.parent.iterdir():
+            if _ours(entry, _NEW, out_dir.name) is not None and _locked(entry):
+                return True
+    return False
 
 
 @contextlib.contextmanager

@@ -538,14 +538,18 @@ def identify_run(
 def write_json(result: Identification, out: str | Path, *, force: bool = False) -> Path:
     """Writes the identification as JSON atomically (a temporary file beside it, then renamed).
 
-    An existing ``out`` is refused unless ``force``; nothing is written on any error.
+    The path is resolved first (``..`` and the links of its folders:
+    :func:`satfault_drake.files.check_output_file`). An existing ``out`` is refused unless
+    ``force``, and a file made there meanwhile is never replaced without it; nothing is written
+    on any error.
     """
     out = Path(out)
-    if out.is_dir():
-        raise IdentifyError(f"--out {out}: is a folder, expected a file name")
-    if out.exists() and not force:
-        raise IdentifyError(f"--out: {out} already exists; use --force to replace")
-    if not out.parent.is_dir():
+    target = files.check_output_file(out, force)
+    if not target.parent.is_dir():
         raise IdentifyError(f"--out {out}: the folder {out.parent} does not exist")
-    files.write_atomic(out, json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n")
+    text = json.dumps(result.as_dict(), indent=2, allow_nan=False) + "\n"
+    try:
+        files.write_atomic(target, text, replace=force)
+    except FileExistsError:
+        raise IdentifyError(f"--out {out}: already exists; use --force to replace it") from None
     return out

@@ -31,6 +31,7 @@ from satfault_drake.files import (
     is_nonempty_folder,
     read_log,
     read_summary,
+    resolve_output,
     run_folder,
     runtime_warnings,
 )
@@ -335,15 +336,16 @@ def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
     symlink is refused (BadInput). ``satfault run`` checks more before it runs
     (:func:`satfault_drake.files.check_output_folder`: ``--force`` replaces only a run folder).
     """
-    out_dir = Path(out_dir)
+    given = Path(out_dir)
+    out_dir = resolve_output(given, "")  # the folder checked is the folder written
     _refuse_nonempty(out_dir, force)
-    with atomic_folder(out_dir) as tmp:
+    with atomic_folder(out_dir, replace=force) as tmp:
         np.savez(tmp / "log.npz", **result.log)  # type: ignore[arg-type]  # numpy's stub
         summary = json.dumps(_json_safe(result.summary), indent=2, allow_nan=False)
         (tmp / "summary.json").write_text(summary + "\n")
         (tmp / "scenario.yaml").write_text(dump_scenario(result.built.scenario))
-    result.out_dir = out_dir
-    return out_dir
+    result.out_dir = given
+    return given
 
 
 def simulate(
@@ -359,7 +361,7 @@ def simulate(
     unless ``force``.
     """
     if out_dir is not None:
-        _refuse_nonempty(Path(out_dir), force)
+        _refuse_nonempty(resolve_output(out_dir, ""), force)
     result = run_simulation(scenario, progress=progress)
     if out_dir is not None:
         write_run(result, Path(out_dir), force=force)

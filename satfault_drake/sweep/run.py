@@ -4,6 +4,7 @@ heat map written; ``run_sweep`` is what ``satfault sweep`` calls."""
 from __future__ import annotations
 
 import dataclasses as dc
+import os
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -11,7 +12,13 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
-from satfault_drake.files import ProgressBar, signals_as_interrupt, write_atomic
+from satfault_drake.files import (
+    INNER_NAME_BYTES,
+    ProgressBar,
+    resolve_output,
+    signals_as_interrupt,
+    write_atomic,
+)
 from satfault_drake.sweep.config import Sweep, SweepError, _err, load_sweep, sweep_yaml
 from satfault_drake.sweep.executors import dask_client, default_workers, run_dask, run_local, tasks
 from satfault_drake.sweep.store import (
@@ -84,7 +91,10 @@ def run_sweep(
         raise SweepError("--workers: not with --scheduler (the cluster has its own workers)")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise _err("--workers", workers, "expected an integer >= 1")
-    out = Path(out_dir)
+    given = Path(out_dir)
+    out = resolve_output(given, "--out", inner=INNER_NAME_BYTES)  # before anything is checked
+    if ".." not in given.parts and Path(os.path.abspath(given)) == out:
+        out = given  # the same folder, named in the messages as the user gave it
     all_tasks = tasks(sweep)
     known = {_key(t["row"], sweep) for t in all_tasks}
     results = out / RESULTS_FILE
