@@ -1010,6 +1010,8 @@ def cmd_golden(args: argparse.Namespace) -> int:
 
     diagrams = Path(args.diagrams) if args.diagrams else files.bundled_dir()
     golden_dir = files.resolve_output(args.golden_dir, "--golden-dir")
+    if golden_dir.is_dir():  # an existing folder the user names, a link to one followed once
+        golden_dir = Path(os.path.realpath(golden_dir))
     if not golden_dir.is_dir():
         raise CliError(
             f"--golden-dir {golden_dir}: no such folder; satfault golden needs a source "

@@ -137,7 +137,12 @@ def resolve_output(path: str | Path, option: str = "--out", *, inner: int = 0) -
         BadInput: one line naming ``option`` and the path as given.
     """
     text = os.fsdecode(path) if isinstance(path, bytes) else os.fspath(path)
-    shown = one_line(excerpt(text, 200) if _control_character(text) else text, 200)
+    try:
+        text.encode("utf-8")
+        printable = _control_character(text) is None
+    except UnicodeEncodeError:
+        printable = False
+    shown = one_line(text if printable else excerpt(text, 200), 200)  # escaped when odd
     head = f"{option} {shown}" if option else shown
 
     def refuse(what: str, allowed: str) -> BadInput:
@@ -158,7 +163,10 @@ def resolve_output(path: str | Path, option: str = "--out", *, inner: int = 0) -
     if given.is_absolute():
         current, parts = Path(parts[0]), parts[1:]
     else:
-        current = Path(os.path.realpath(os.getcwd()))
+        try:
+            current = Path(os.path.realpath(os.getcwd()))
+        except FileNotFoundError:
+            raise refuse("is relative to a working folder that was deleted", "a path") from None
     last = parts.pop() if parts and parts[-1] not in (".", "..") else None
     base = current  # the deepest folder that exists on the way
     new: list[str] = []  # the names after it, to be made
