@@ -17,14 +17,17 @@ command leaves no partial output.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
+import io
 import json
 import math
+import os
 import sys
 import textwrap
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO, NoReturn
+from typing import IO, TYPE_CHECKING, BinaryIO, NoReturn
 
 import numpy as np
 
@@ -1031,13 +1034,105 @@ def _os_error_message(e: OSError) -> str:
     return str(e)
 
 
+class _Stream(io.TextIOBase):
+    """A standard stream that cannot fail the command: text its encoding cannot hold is
+    written with backslash escapes, and a stream that is closed, full or a broken pipe
+    drops what is written to it from then on (the command's work and its exit status do
+    not depend on its messages)."""
+
+    def __init__(self, stream: IO[str] | None) -> None:
+        self._stream = stream
+
+    @property
+    def encoding(self) -> str:  # type: ignore[override]  # (TextIOBase's is a plain attribute)
+        return getattr(self._stream, "encoding", None) or "utf-8"
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        stream = self._stream
+        if stream is not None:
+            try:
+                try:
+                    stream.write(text)
+                except UnicodeEncodeError:
+                    code = self.encoding
+                    stream.write(text.encode(code, "backslashreplace").decode(code, "replace"))
+                stream.flush()
+            except (OSError, ValueError):  # (ValueError: a closed file)
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if self._stream is not None:
+            try:
+                self._stream.flush()
+            except (OSError, ValueError):
+                self._drop()
+
+    def isatty(self) -> bool:
+        try:
+            return self._stream is not None and self._stream.isatty()
+        except (OSError, ValueError):
+            return False
+
+    def fileno(self) -> int:
+        if self._stream is None:
+            raise OSError("the stream is closed")
+        return self._stream.fileno()
+
+    def _drop(self) -> None:
+        """Stops writing; the process's own stream is pointed at the null device, so that
+        what its buffer still holds goes there when Python flushes it at exit."""
+        stream, self._stream = self._stream, None
+        if stream is sys.__stdout__ or stream is sys.__stderr__:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                null = os.open(os.devnull, os.O_WRONLY)
+                os.dup2(null, stream.fileno())  # type: ignore[union-attr]
+                os.close(null)
+
+
+def _open_standard_fds() -> None:
+    """Opens the null device on a standard descriptor (0, 1, 2) that is closed, so that no
+    file the command opens takes its number (and a library's writes to stderr with it)."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Runs the ``satfault`` command line; returns the exit status."""
+    """Runs the ``satfault`` command line; returns the exit status.
+
+    Its messages go to stdout and stderr as they are: closed, full, a broken pipe or an
+    encoding without ``‖``, they cost the messages, never the work or the exit status.
+    """
+    _open_standard_fds()
+    stdout, stderr = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Stream(stdout), _Stream(stderr)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = stdout, stderr
+
+
+def _main(argv: list[str] | None) -> int:
     try:
         args = make_parser().parse_args(argv)
         return args.func(args)
-    except SystemExit as e:  # --help, or argparse's own exit
-        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_BAD_INPUT)
+    except SystemExit as e:  # --help, argparse's own exit, or one of Drake's checks
+        if isinstance(e.code, int) or e.code is None:
+            return e.code or 0
+        print(f"satfault: error: {one_line(e.code)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except files.DrakeAssertionError as e:
+        print(f"satfault: error: {one_line(e)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("satfault: interrupted", file=sys.stderr)
         return EXIT_STOPPED

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import functools
 import importlib.resources
 import json
 import os
@@ -32,10 +33,13 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any, BinaryIO
+from typing import IO, Any, BinaryIO, ParamSpec, TypeVar
 
 import numpy as np
 import yaml
+
+T = TypeVar("T")
+P = ParamSpec("P")
 
 RUN_FILES = ("log.npz", "summary.json", "scenario.yaml")
 # What a run folder may hold besides: the figures satfault plot and animate put in it by
@@ -82,6 +86,39 @@ def one_line(message: object, limit: int | None = None) -> str:
     if limit is None or len(text) <= limit:
         return text
     return text[: limit - 4].rstrip() + " ..."
+
+
+class DrakeAssertionError(RuntimeError):
+    """One of Drake's internal checks failed (``Failure at ...: condition '...' failed``).
+
+    pydrake raises these as SystemExit, which ``except Exception`` does not catch and which
+    would end the caller's program: the project raises them as this error instead.
+    """
+
+
+def drake_assertion(error: BaseException) -> DrakeAssertionError | None:
+    """The error as a :class:`DrakeAssertionError` if it is pydrake's SystemExit of a failed
+    internal check, else None."""
+    if isinstance(error, SystemExit) and str(error.code).startswith("Failure at "):
+        return DrakeAssertionError(one_line(error.code))
+    return None
+
+
+def drake_errors(func: Callable[P, T]) -> Callable[P, T]:
+    """Decorates a function so that a failed Drake check in it raises
+    :class:`DrakeAssertionError` (a RuntimeError), never SystemExit."""
+
+    @functools.wraps(func)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> T:
+        try:
+            return func(*args, **kwargs)
+        except SystemExit as e:
+            error = drake_assertion(e)
+            if error is None:
+                raise
+            raise error from None
+
+    return wrapper
 
 
 def not_allowed(field: str, value: object, allowed: str) -> str:

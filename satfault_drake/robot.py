@@ -26,6 +26,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from satfault_drake.files import drake_assertion
 from satfault_drake.ops import NUMERIC, NumericOps, SymbolicOps, variables
 from satfault_drake.scenario import MODELS_DIR, PACKAGE_PREFIX, RobotConfig, ScenarioError
 
@@ -560,10 +561,21 @@ class RobotModel:
     # ---- kinematics ---------------------------------------------------------------------
 
     def _set_q(self, q: np.ndarray) -> None:
-        self.plant.SetPositions(self._context, q)
+        """Raises ValueError for a q that is not finite (Drake's SystemExit, see files.py)."""
+        try:
+            self.plant.SetPositions(self._context, q)
+        except SystemExit as e:
+            if drake_assertion(e) is None:
+                raise
+            raise ValueError(f"q = {q!r}: not finite (Drake's SetPositions refuses it)") from None
 
     def _set_v(self, v: np.ndarray) -> None:
-        self.plant.SetVelocities(self._context, v)
+        try:
+            self.plant.SetVelocities(self._context, v)
+        except SystemExit as e:
+            if drake_assertion(e) is None:
+                raise
+            raise ValueError(f"v = {v!r}: not finite (Drake's SetVelocities refuses it)") from None
 
     def ee_position(self, q: np.ndarray) -> np.ndarray:
         """X = h(q): the end effector's task coordinates."""
@@ -728,6 +740,8 @@ class RobotModel:
             J = self._J()
             step = J.T @ np.linalg.solve(J @ J.T + mu2 * np.eye(self.p), r)
             size = float(np.linalg.norm(step))
+            if not math.isfinite(size):  # x too far for the arithmetic: not reached
+                break
             if size > 0.5:  # at most 0.5 rad per step: stay on the guess's branch
                 step *= 0.5 / size
             q = q + step

@@ -50,6 +50,9 @@ BACKENDS = ("symbolic", "python", "fused", "compiled")
 FUSED_BACKENDS = ("fused", "compiled")
 # At most this many logged samples (duration / log_period): the log is held in memory.
 MAX_LOG_SAMPLES = 10_000_000
+# The desired path X^d, its speed and its acceleration stay below this (m, m/s, m/s²): the
+# controller squares them (‖e‖², V), and beyond about 1.3e154 a square is not finite.
+MAX_PATH = 1e150
 
 
 REGRESSORS = ("analytic", "from_urdf", "from_urdf_full")
@@ -209,6 +212,51 @@ class TrajectoryConfig:
         for k, harmonic in enumerate(self.harmonics):
             for name in HarmonicConfig.SIZES:
                 _finite(f"{path}.harmonics[{k}].{name}", getattr(harmonic, name))
+
+    def check_path(self, duration: float, path: str = "trajectory") -> None:
+        """|X^d|, |Ẋ^d| and |Ẍ^d| over [0, duration] stay below MAX_PATH: each bounded by
+        the sum of its terms' largest magnitudes, the field of the largest term named."""
+
+        def top(values: list[float]) -> float:
+            return max((abs(v) for v in values), default=0.0)
+
+        sines = [(f"{path}.amplitude", self.amplitude, f"{path}.frequency", self.frequency)]
+        sines += [
+            (f"{path}.harmonics[{k}].amplitude", h.amplitude, f"{path}.harmonics[{k}].frequency",
+             h.frequency)
+            for k, h in enumerate(self.harmonics)
+        ]  # fmt: skip
+        terms: list[list[tuple[float, str, list[float]]]] = [  # X^d, Ẋ^d, Ẍ^d
+            [(top(self.center), f"{path}.center", self.center),
+             (top(self.rate) * duration, f"{path}.rate", self.rate)],
+            [(top(self.rate), f"{path}.rate", self.rate)],
+            [],
+        ]  # fmt: skip
+
+        def power(y: float, order: int) -> float:  # (products: inf, not OverflowError)
+            return math.prod([abs(y)] * order)
+
+        for a_field, a, w_field, w in sines:
+            for order in range(3):
+                # (0 × inf is NaN, as in the block's a ω² sin: counted as inf)
+                size = max(
+                    (math.inf if math.isnan(z) else z)
+                    for z in [abs(x) * power(y, order) for x, y in zip(a, w, strict=False)] or [0.0]
+                )
+                big = w_field if order and power(top(w), order) > top(a) else a_field
+                terms[order].append((size, big, w if big == w_field else a))
+        sums = [math.fsum(size for size, _, _ in order) for order in terms]
+        if all(total < MAX_PATH for total in sums):
+            return
+        _, field, value = max((t for order in terms for t in order), key=lambda t: t[0])
+        _require(
+            False,
+            field,
+            value,
+            f"with it the desired path reaches |X^d| {sums[0]:.3g} m, |Ẋ^d| {sums[1]:.3g} m/s, "
+            f"|Ẍ^d| {sums[2]:.3g} m/s²; each must stay below {MAX_PATH:.0e} (their squares "
+            "must be finite)",
+        )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
         _check_sizes(self, path, self.SIZES, sizes)
@@ -516,6 +564,12 @@ class LimitsConfig:
     # one stops as `integrator_failure`. 0 leaves Drake's own floor (near machine precision).
     min_step_size: float = 0.0
 
+    def wall_time_cap(self, duration: float) -> float:
+        """A run's wall-clock budget [s]: max_wall_time, or 60 s + per second × duration."""
+        if math.isfinite(self.max_wall_time):
+            return self.max_wall_time
+        return 60.0 + self.wall_time_per_second * duration
+
     def check(self, path: str = "limits") -> None:
         for name in ("max_velocity", "max_estimate", "max_jacobian_condition"):
             value = getattr(self, name)
@@ -624,6 +678,7 @@ class Scenario:
             self.log_period,
             f"must be > 0 and <= duration ({self.duration} s)",
         )
+        self.trajectory.check_path(self.duration, "trajectory")
         samples = self.duration / self.log_period
         _require(
             samples <= MAX_LOG_SAMPLES,
@@ -644,11 +699,31 @@ class Scenario:
         self.limits.check("limits")
         self._check_device()
         lim = self.limits
+        self._check_pacing(s.target_realtime_rate, lim.wall_time_cap(self.duration))
         _require(
             math.isfinite(lim.min_step_size) and 0 <= lim.min_step_size <= s.max_step_size,
             "limits.min_step_size",
             lim.min_step_size,
             f"must be in [0, simulator.max_step_size = {s.max_step_size}] [s]",
+        )
+
+    def _check_pacing(self, rate: float, cap: float) -> None:
+        """simulator.target_realtime_rate: a paced run must end within its wall-time cap."""
+        field = "simulator.target_realtime_rate"
+        _require(
+            math.isfinite(rate) and rate >= 0,
+            field,
+            rate,
+            "must be finite and >= 0 (simulated seconds per wall second; 0: unpaced)",
+        )
+        paced = self.duration / rate if rate > 0 else 0.0
+        _require(
+            paced <= cap,
+            field,
+            rate,
+            f"it paces the {self.duration:g} s run over {paced:.3g} s of wall time, past its "
+            f"wall-time cap of {cap:.3g} s (limits.max_wall_time); allowed: 0 (unpaced) or at "
+            f"least {self.duration / cap:.3g}, or raise limits.max_wall_time",
         )
 
     def _check_device(self) -> None:

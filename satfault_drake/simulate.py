@@ -28,6 +28,8 @@ from satfault_drake.files import (
     RUN_FOLDER_FILES,
     ProgressBar,
     atomic_folder,
+    drake_assertion,
+    drake_errors,
     is_nonempty_folder,
     read_log,
     read_summary,
@@ -193,6 +195,7 @@ def _integrator_stats(simulator: Simulator, earlier: dict[str, float]) -> dict[s
     return {k: (v if math.isfinite(v) else None) for k, v in stats.items()}
 
 
+@drake_errors
 def run_simulation(
     scenario: Scenario,
     *,
@@ -214,6 +217,9 @@ def run_simulation(
         warnings = pre_run_warnings(scenario, built.robot)
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
+    # Drake paces a run by sleeping inside AdvanceTo, where neither a signal nor the wall
+    # cap reaches; the run guard paces it instead, after each step (see _RunGuard.pace).
+    simulator.set_target_realtime_rate(0.0)
     if scenario.limits.min_step_size > 0:
         integrator = simulator.get_mutable_integrator()
         integrator.set_requested_minimum_step_size(scenario.limits.min_step_size)
@@ -243,10 +249,21 @@ def run_simulation(
             return EventStatus.ReachedTermination(built.diagram, stop)
         return succeeded
 
+    def paced_monitor(root_context: Any) -> EventStatus:  # (the rate's run: not a fast one)
+        stop = check(root_context) if checked else None
+        if stop is None:
+            stop = guard.pace(root_context.get_time())
+        if stop is not None:
+            return EventStatus.ReachedTermination(built.diagram, stop)
+        return succeeded
+
     loop = built.loop
+    checked = loop is None and context.num_continuous_states() > 0
     if loop is not None:
         loop.set_tick(guard.tick, TICK_EVALUATIONS)
-    elif context.num_continuous_states() > 0:
+    if guard.paced:
+        simulator.set_monitor(paced_monitor)
+    elif checked:
         simulator.set_monitor(monitor)
     guard.start(simulator.get_integrator())
     start = time.perf_counter()
@@ -267,6 +284,11 @@ def run_simulation(
             guard.status, guard.reason = "interrupted", "interrupted by the user"
         except Exception as e:  # the integrator's, or a block's (e.g. a singular matrix)
             guard.fail(e, context.get_time())
+        except SystemExit as e:  # one of Drake's internal checks (files.drake_assertion)
+            error = drake_assertion(e)
+            if error is None:
+                raise
+            guard.fail(error, context.get_time())
         finally:  # (the integrator held by the guard held by the monitor held by the
             # simulator: a cycle through C++ that Python's collector cannot see)
             guard.finish()
@@ -346,6 +368,7 @@ def write_run(result: RunResult, out_dir: Path, *, force: bool = False) -> Path:
     return out_dir
 
 
+@drake_errors
 def simulate(
     scenario: Scenario,
     out_dir: str | Path | None = None,
@@ -400,10 +423,7 @@ STOP_STATUSES = (
 
 def wall_time_cap(scenario: Scenario) -> float:
     """The run's wall-clock budget [s]: limits.max_wall_time, or 60 s + per second × duration."""
-    lim = scenario.limits
-    if math.isfinite(lim.max_wall_time):
-        return lim.max_wall_time
-    return 60.0 + lim.wall_time_per_second * scenario.duration
+    return scenario.limits.wall_time_cap(scenario.duration)
 
 
 # Within a log period, the run guard's monitor checks every this many steps ...
@@ -411,6 +431,11 @@ FULL_CHECK_STEPS = 100
 # ... or its tick (the compiled loop's call) the steps' lengths and the clock every this many
 # evaluations (an RK3 step takes three or more).
 TICK_EVALUATIONS = 256
+
+
+# A paced run may run this far ahead of the wall clock [s] before it sleeps (a sleep per
+# step of a fine-stepped run would cost more than the pacing it buys).
+PACE_AHEAD_S = 1e-3
 
 
 class RunStopError(Exception):
@@ -491,6 +516,10 @@ class _RunGuard:
             self._J = lambda t: J_port.Eval(ref_context)
         self._steps = 0  # the monitor's, since its last check
         self._deadline = math.inf
+        # simulator.target_realtime_rate: simulated seconds per wall second (0: unpaced)
+        self._rate = built.scenario.simulator.target_realtime_rate
+        self.paced = self._rate > 0
+        self._paced_from = 0.0
         self._cap = wall_time_cap(built.scenario)
         sampled = built.scenario.time_model.kind != "continuous"
         self._stall_floor = min(
@@ -504,7 +533,8 @@ class _RunGuard:
 
     def start(self, integrator: Any) -> None:
         """Starts the wall clock and the stall's first window (the integrator's steps)."""
-        self._deadline = time.perf_counter() + self._cap
+        self._paced_from = time.perf_counter()
+        self._deadline = self._paced_from + self._cap
         self._integrator = integrator
         self.earlier_stats = {  # none yet: no count, no step
             k: math.nan if k.endswith("_size") else 0 for k in _integrator_counts(integrator)
@@ -564,6 +594,18 @@ class _RunGuard:
         stop = self._stalled() or self._clock()
         if stop is not None:
             raise RunStopError(stop)
+
+    def pace(self, t: float) -> str | None:
+        """Waits until the wall clock reaches simulated time ``t`` at the target real-time
+        rate, as Drake's Simulator does after each step, but in Python's sleep, which a
+        signal interrupts (SIGINT, and SIGTERM or SIGHUP under the CLI, raise
+        KeyboardInterrupt in it), and never past the wall-clock cap, where the run stops."""
+        due = self._paced_from + t / self._rate
+        while (now := time.perf_counter()) < due - PACE_AHEAD_S:
+            if now > self._deadline:
+                return self._clock()
+            time.sleep(min(due, self._deadline + PACE_AHEAD_S) - now)
+        return None
 
     def check_all(self, root_context: Any) -> str | None:
         """Every check but the stall's (see the class docstring)."""
