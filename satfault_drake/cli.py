@@ -999,7 +999,11 @@ def cmd_golden(args: argparse.Namespace) -> int:
             "backend"
         )
     if args.update:
-        golden.update_goldens(names, diagrams, golden_dir)
+        try:
+            golden.update_goldens(names, diagrams, golden_dir)
+        except golden.GoldenRunStoppedError as e:
+            print(f"satfault: golden {e}; its golden is not written", file=sys.stderr)
+            return EXIT_STOPPED
         print(f"goldens in {golden_dir}: {golden.total_size(golden_dir) / 1e3:.0f} kB in all")
         return EXIT_OK
     failed = []
@@ -1019,6 +1023,10 @@ def cmd_golden(args: argparse.Namespace) -> int:
             print(f"{name}: not run on backend {args.backend}: {e}")  # (the arm refuses it)
             continue
         result = run_simulation(scenario, built=built)
+        if result.summary["status"] != "completed":  # (a golden is of a completed run)
+            stop = golden.GoldenRunStoppedError(name, result.summary)
+            print(f"satfault: golden {stop}; not checked", file=sys.stderr)
+            return EXIT_STOPPED
         passed, report = golden.check_golden(name, result.log, golden.load_golden(name, golden_dir))
         on = f" (backend {args.backend})" if args.backend else ""
         print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}{on}")

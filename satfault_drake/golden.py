@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from satfault_drake.compare import CompareResult, LogMismatchError, compare_logs, format_report
-from satfault_drake.files import bundled_dir, read_log, write_atomic
+from satfault_drake.files import bundled_dir, one_line, read_log, write_atomic
 
 STRIDE = 10
 # The goldens live in a source checkout, in tests/golden/ (relative to the folder the command
@@ -65,6 +65,19 @@ SCENARIO_ATOL: dict[str, dict[str, float]] = {
         "theta_hat": 7e-3,
     }
 }
+
+
+class GoldenRunStoppedError(RuntimeError):
+    """A scenario's run stopped early (diverged, failed, interrupted...): no golden is made
+    of it. ``status`` is the run's (``satfault golden`` exits 3 with this one line)."""
+
+    def __init__(self, name: str, summary: Mapping[str, object]) -> None:
+        self.name, self.status = name, str(summary["status"])
+        t_end = summary.get("t_end")
+        when = f" at t = {t_end:.4g} s" if isinstance(t_end, float) else ""
+        super().__init__(
+            one_line(f"{name}: the run {self.status}{when}: {summary.get('reason', '')}")
+        )
 
 
 def downsample(log: Mapping[str, np.ndarray], stride: int = STRIDE) -> dict[str, np.ndarray]:
@@ -129,6 +142,10 @@ def update_goldens(
 
     A golden the new run matches within tolerance is left untouched (not rewritten with
     differences at rounding level).
+
+    Raises:
+        GoldenRunStoppedError: a run stopped early; its golden is not written (the goldens of the
+            scenarios before it are).
     """
     from satfault_drake.scenario import load_scenario
     from satfault_drake.simulate import run_simulation
@@ -138,7 +155,7 @@ def update_goldens(
     for name in names if names is not None else scenario_names(folder):
         result = run_simulation(load_scenario(folder / f"{name}.yaml"))
         if result.summary["status"] != "completed":
-            raise RuntimeError(f"{name}: the run {result.summary['status']}; golden not written")
+            raise GoldenRunStoppedError(name, result.summary)
         path = golden_path(name, golden_dir)
         passed = False
         if path.is_file():

@@ -18,6 +18,8 @@ import itertools
 import multiprocessing
 import os
 import signal
+import socket
+import struct
 import sys
 import threading
 import time
@@ -161,8 +163,142 @@ def run_local(pending: list[dict[str, Any]], workers: int) -> Iterator[dict[str,
 # Dask.
 
 
+# The schemes of a scheduler's address (Dask's network comms; a bare HOST:PORT is tcp).
+SCHEDULER_SCHEMES = ("tcp", "tls")
+# Dask's default scheduler port, for an address without one.
+SCHEDULER_PORT = 8786
+# A scheduler's first message (its handshake: a few settings) is at most this long [bytes].
+MAX_HANDSHAKE_BYTES = 1 << 20
+
+
+def _scheduler_error(address: str, what: str) -> SweepError:
+    return SweepError(f"--scheduler {one_line(address, 200)}: {what}")
+
+
+def scheduler_location(address: str) -> tuple[str, str, int]:
+    """(scheme, host, port) of a scheduler's address: ``tcp://HOST:PORT``, ``tls://HOST:PORT``
+    or ``HOST:PORT`` (tcp); the port defaults to 8786.
+
+    Raises:
+        SweepError: another scheme, or no host, or a port not in 1-65535 (one line).
+    """
+    scheme, sep, location = address.strip().partition("://")
+    if not sep:
+        scheme, location = "tcp", address.strip()
+    allowed = "allowed: tcp://HOST:PORT, tls://HOST:PORT or HOST:PORT (a Dask scheduler)"
+    if scheme not in SCHEDULER_SCHEMES:
+        raise _scheduler_error(address, f"the scheme {scheme!r} is not allowed; {allowed}")
+    host, colon, port_text = location.rpartition(":")
+    if not colon or "]" in port_text:  # no port (an IPv6 address in brackets has colons)
+        host, port_text = location, str(SCHEDULER_PORT)
+    host = host.removeprefix("[").removesuffix("]")
+    port = int(port_text) if port_text.isdigit() else -1
+    if not host or "/" in host or not 1 <= port <= 65535:
+        raise _scheduler_error(address, f"no HOST:PORT in it; {allowed}")
+    return scheme, host, port
+
+
+def _receive(sock: socket.socket, size: int, deadline: float, address: str) -> bytes:
+    """Exactly ``size`` bytes from ``sock`` by ``deadline`` (time.monotonic())."""
+    chunks, left = [], size
+    while left > 0:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise _scheduler_error(
+                address, f"no answer within {SCHEDULER_TIMEOUT_S:g} s (is it a Dask scheduler?)"
+            )
+        sock.settimeout(remaining)
+        try:
+            chunk = sock.recv(min(left, 65536))
+        except TimeoutError:
+            continue
+        if not chunk:
+            raise _scheduler_error(
+                address, "it closed the connection before its handshake (not a Dask scheduler)"
+            )
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def probe_scheduler(address: str, deadline: float) -> None:
+    """Checks that a Dask scheduler answers at ``address`` by ``deadline`` (time.monotonic()):
+    connects, and reads its handshake (the first message a scheduler sends) with a bounded
+    read, so that a peer that says nothing, or anything but Dask's protocol, is refused
+    before distributed trusts its length fields.
+
+    Raises:
+        SweepError: the scheme, the address, no connection, no answer by the deadline, or a
+            first message that is not a Dask handshake (one line).
+    """
+    from distributed.protocol.core import loads
+    from distributed.protocol.utils import unpack_frames
+
+    scheme, host, port = scheduler_location(address)
+    try:
+        left = max(deadline - time.monotonic(), 0.01)
+        sock = socket.create_connection((host, port), timeout=left)
+    except OSError as e:
+        raise _scheduler_error(address, f"cannot connect ({one_line(e, 200)})") from None
+    not_dask = "its first message is not a Dask handshake (not a Dask scheduler)"
+    try:
+        if scheme == "tls":
+            sock = _tls_socket(sock, host, deadline, address)
+        (size,) = struct.unpack("Q", _receive(sock, 8, deadline, address))
+        if not 16 <= size <= MAX_HANDSHAKE_BYTES:
+            raise _scheduler_error(address, f"{not_dask}: it announces {size} bytes")
+        message = _receive(sock, size, deadline, address)
+        (count,) = struct.unpack_from("Q", message)
+        if not 1 <= count <= size // 8 - 1:
+            raise _scheduler_error(address, not_dask)
+        frames, missing = unpack_frames(message, partial=True)
+        handshake = loads(frames, deserialize=False) if not missing else None  # type: ignore[no-untyped-call]
+    except SweepError:
+        raise
+    except OSError as e:
+        raise _scheduler_error(address, f"cannot connect ({one_line(e, 200)})") from None
+    except Exception:  # (msgpack's and struct's errors on garbage)
+        handshake = None
+    finally:
+        sock.close()
+    if not (isinstance(handshake, dict) and {"compression", "python"} <= handshake.keys()):
+        raise _scheduler_error(address, not_dask)
+
+
+def _tls_socket(sock: socket.socket, host: str, deadline: float, address: str) -> Any:
+    """The socket with TLS on it, with the client settings of Dask's configuration."""
+    import ssl
+
+    from distributed.security import Security
+
+    security = Security()  # type: ignore[no-untyped-call]
+    context = security.get_connection_args("client").get("ssl_context")  # type: ignore[no-untyped-call]
+    if context is None:
+        sock.close()
+        raise _scheduler_error(
+            address,
+            "tls:// needs Dask's TLS settings (distributed.comm.tls.ca-file, .client.cert and "
+            ".client.key in the Dask configuration)",
+        )
+    sock.settimeout(max(deadline - time.monotonic(), 0.01))
+    try:
+        return context.wrap_socket(sock, server_hostname=host if context.check_hostname else None)
+    except (OSError, ssl.SSLError) as e:
+        sock.close()
+        raise _scheduler_error(address, f"the TLS handshake failed ({one_line(e, 200)})") from None
+
+
 def dask_client(scheduler: Any) -> tuple[Any, bool]:
-    """A dask.distributed Client for an address (made here, closed after) or a given Client."""
+    """A dask.distributed Client for an address (made here, closed after) or a given Client.
+
+    Connecting takes at most :data:`SCHEDULER_TIMEOUT_S` in all: the probe of the address
+    (:func:`probe_scheduler`), then distributed's own connection, its handshake and the
+    scheduler's first replies, bounded together by what is left.
+
+    Raises:
+        SweepError: dask.distributed is missing, or the address is refused or does not
+            answer in time (one line).
+    """
     try:
         from distributed import Client
     except ImportError:
@@ -171,13 +307,29 @@ def dask_client(scheduler: Any) -> tuple[Any, bool]:
         ) from None
     if isinstance(scheduler, Client):
         return scheduler, False
+    address = str(scheduler)
+    deadline = time.monotonic() + SCHEDULER_TIMEOUT_S
+    probe_scheduler(address, deadline)
+
+    class BoundedClient(Client):
+        """A Client whose start (connection, handshake, first replies) ends by the deadline."""
+
+        def start(self, **kwargs: Any) -> None:
+            left = max(deadline - time.monotonic(), 0.1)
+            super().start(callback_timeout=left, **kwargs)  # type: ignore[no-untyped-call]  # (a keyword of distributed's sync)
+
     try:
-        client = Client(str(scheduler), timeout=f"{SCHEDULER_TIMEOUT_S:g}s")  # type: ignore[no-untyped-call]
+        left = max(deadline - time.monotonic(), 0.1)
+        client = BoundedClient(address, timeout=f"{left:.3f}s")  # type: ignore[no-untyped-call]
         return client, True
-    except (OSError, TimeoutError) as e:
-        raise SweepError(
-            f"--scheduler {one_line(scheduler, 200)}: cannot connect ({one_line(e, 200)})"
+    except TimeoutError:  # (before OSError: TimeoutError is one)
+        raise _scheduler_error(
+            address,
+            f"no answer within {SCHEDULER_TIMEOUT_S:g} s (it answered the handshake, then not "
+            "as a Dask scheduler)",
         ) from None
+    except OSError as e:
+        raise _scheduler_error(address, f"cannot connect ({one_line(e, 200)})") from None
 
 
 def run_dask(pending: list[dict[str, Any]], client: Any, digest: str) -> Iterator[dict[str, Any]]:
