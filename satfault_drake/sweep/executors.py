@@ -163,8 +163,9 @@ def run_local(pending: list[dict[str, Any]], workers: int) -> Iterator[dict[str,
 # Dask.
 
 
-# The schemes of a scheduler's address (Dask's network comms; a bare HOST:PORT is tcp).
-SCHEDULER_SCHEMES = ("tcp", "tls")
+# The schemes of a scheduler's address: Dask's network comms (a bare HOST:PORT is tcp), and
+# inproc, a cluster in this process (distributed.LocalCluster(processes=False)).
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc")
 # Dask's default scheduler port, for an address without one.
 SCHEDULER_PORT = 8786
 # A scheduler's first message (its handshake: a few settings) is at most this long [bytes].
@@ -187,14 +188,19 @@ def scheduler_location(address: str) -> tuple[str, str, int]:
         scheme, location = "tcp", address.strip()
     allowed = "allowed: tcp://HOST:PORT, tls://HOST:PORT or HOST:PORT (a Dask scheduler)"
     if scheme not in SCHEDULER_SCHEMES:
+        allowed += ", or inproc://... (a cluster in this process)"
         raise _scheduler_error(address, f"the scheme {scheme!r} is not allowed; {allowed}")
+    if scheme == "inproc":  # (an address of this process's own: no host, no port)
+        return scheme, location, 0
     host, colon, port_text = location.rpartition(":")
     if not colon or "]" in port_text:  # no port (an IPv6 address in brackets has colons)
         host, port_text = location, str(SCHEDULER_PORT)
     host = host.removeprefix("[").removesuffix("]")
-    port = int(port_text) if port_text.isdigit() else -1
-    if not host or "/" in host or not 1 <= port <= 65535:
+    if not host or "/" in host or not port_text.isdigit():
         raise _scheduler_error(address, f"no HOST:PORT in it; {allowed}")
+    port = int(port_text)
+    if not 1 <= port <= 65535:
+        raise _scheduler_error(address, f"the port {port} is not allowed; one in 1-65535")
     return scheme, host, port
 
 
@@ -235,6 +241,8 @@ def probe_scheduler(address: str, deadline: float) -> None:
     from distributed.protocol.utils import unpack_frames
 
     scheme, host, port = scheduler_location(address)
+    if scheme == "inproc":  # no peer to probe: the scheduler is in this process
+        return
     try:
         left = max(deadline - time.monotonic(), 0.01)
         sock = socket.create_connection((host, port), timeout=left)
@@ -328,7 +336,7 @@ def dask_client(scheduler: Any) -> tuple[Any, bool]:
             f"no answer within {SCHEDULER_TIMEOUT_S:g} s (it answered the handshake, then not "
             "as a Dask scheduler)",
         ) from None
-    except OSError as e:
+    except (OSError, ValueError) as e:  # (ValueError: an inproc address of another process)
         raise _scheduler_error(address, f"cannot connect ({one_line(e, 200)})") from None
 
 
