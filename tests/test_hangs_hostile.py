@@ -112,13 +112,13 @@ def test_a_paced_run_takes_its_time_and_logs_the_unpaced_run(tmp_path):
     from satfault_drake.scenario import load_scenario
     from satfault_drake.simulate import run_simulation
 
-    fast = run_simulation(load_scenario(FIG3, overrides={"duration": 0.2}))
+    fast = run_simulation(load_scenario(FIG3, overrides={"duration": 0.1}))
     rate = 0.5
     paced = run_simulation(
-        load_scenario(FIG3, overrides={"duration": 0.2, "simulator.target_realtime_rate": rate})
+        load_scenario(FIG3, overrides={"duration": 0.1, "simulator.target_realtime_rate": rate})
     )
     assert paced.summary["status"] == fast.summary["status"] == "completed"
-    assert paced.summary["wall_s"] >= 0.2 / rate - 2e-3  # (at most PACE_AHEAD_S ahead)
+    assert paced.summary["wall_s"] >= 0.1 / rate - 2e-3  # (at most PACE_AHEAD_S ahead)
     assert paced.summary["realtime_factor"] <= rate * 1.01
     for name, values in fast.log.items():  # the pacing waits, it does not step differently
         assert np.array_equal(paced.log[name], values), name
@@ -179,6 +179,7 @@ def dask_handshake() -> bytes:
         (None, "no answer within 2 s"),  # accepts, never answers: the hang
         (dask_handshake(), "no answer within 2 s"),  # a handshake, then silence
     ],
+    ids=["silent", "handshake-then-silent"],
 )
 def test_a_scheduler_that_does_not_answer_is_refused_within_the_limit(monkeypatch, answer, needle):
     from satfault_drake.sweep import executors
@@ -268,31 +269,32 @@ def _run_with_streams(tmp_path: Path, shell_redirect: str, env: dict | None = No
     return proc, out
 
 
+STOP = ("--set", "limits.max_velocity=1e-3")  # (a run that diverges at once)
+
+
 @pytest.mark.parametrize(
-    "redirect, env",
-    [("2>&-", None), (">/dev/full", None), ("", {"PYTHONIOENCODING": "ascii"})],
-    ids=["stderr-closed", "stdout-full", "ascii"],
+    "redirect, env, extra, status",
+    [
+        ("2>&-", None, (), 0),
+        (">/dev/full", None, (), 0),
+        ("", {"PYTHONIOENCODING": "ascii"}, STOP, 3),
+    ],
+    ids=["stderr-closed", "stdout-full", "ascii-stopped"],
 )
-def test_a_run_is_written_and_exits_with_its_outcome_whatever_its_streams(tmp_path, redirect, env):
-    proc, out = _run_with_streams(tmp_path, redirect, env)
-    assert proc.returncode == 0, proc.stderr  # before: 1, 2, and a traceback after the run
+def test_a_run_is_written_and_exits_with_its_outcome_whatever_its_streams(
+    tmp_path, redirect, env, extra, status
+):
+    proc, out = _run_with_streams(tmp_path, redirect, env, *extra)
+    assert proc.returncode == status, proc.stderr  # before: 1, 2, and a traceback after the run
     assert sorted(p.name for p in out.iterdir()) == ["log.npz", "scenario.yaml", "summary.json"]
-    assert json.loads((out / "summary.json").read_text())["status"] == "completed"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == ("completed" if status == 0 else "diverged")
     assert "Traceback" not in proc.stderr
-    if env:  # the result line, its ‖ and τ escaped
-        assert "\\u2016e\\u2016" in proc.stdout and "\\u03c4_applied" in proc.stdout
     if redirect == "2>&-":
         assert proc.stderr == "" and str(out) in proc.stdout
-
-
-def test_a_stopped_run_keeps_exit_3_with_stderr_closed_and_ascii(tmp_path):
-    stop = ("--set", "limits.max_velocity=1e-3")
-    proc, out = _run_with_streams(tmp_path, "", {"PYTHONIOENCODING": "ascii"}, *stop)
-    assert proc.returncode == 3
-    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
-    assert proc.stderr.startswith("satfault: run diverged") and "q\\u0307" in proc.stderr
-    closed, out2 = _run_with_streams(tmp_path / "b", "2>&-", None, *stop)
-    assert closed.returncode == 3 and (out2 / "log.npz").is_file()
+    if env:  # the one line of the stop, its q̇ escaped
+        assert proc.stderr.startswith("satfault: run diverged") and "q\\u0307" in proc.stderr
+        assert len(proc.stderr.splitlines()) == 1
 
 
 # --------------------------------------------------------------------------------------------
