@@ -55,6 +55,7 @@ from pydrake.systems.primitives import (
 )
 
 from satfault_drake.checks import check_against_robot
+from satfault_drake.files import drake_errors
 from satfault_drake.robot import RobotModel, add_robot
 from satfault_drake.scenario import FUSED_BACKENDS, Scenario
 from satfault_drake.systems import (
@@ -152,6 +153,7 @@ class BuiltDiagram:
     loop: CompiledSystem | None = None
 
 
+@drake_errors  # (a failed Drake check: DrakeAssertionError, never SystemExit)
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
     """Builds the scenario's closed loop; first checks the scenario against the robot.
 
