@@ -55,8 +55,9 @@ from pydrake.systems.primitives import (
 )
 
 from satfault_drake.checks import check_against_robot
+from satfault_drake.files import check_argument
 from satfault_drake.robot import RobotModel, add_robot
-from satfault_drake.scenario import FUSED_BACKENDS, Scenario
+from satfault_drake.scenario import FUSED_BACKENDS, Scenario, ScenarioError, check_scenario_argument
 from satfault_drake.systems import (
     actuation,
     actuator,
@@ -155,10 +156,28 @@ class BuiltDiagram:
 def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
     """Builds the scenario's closed loop; first checks the scenario against the robot.
 
-    Raises :class:`~satfault_drake.scenario.ScenarioError` when the scenario does not fit the
-    arm (:func:`satfault_drake.checks.check_against_robot`).
+    Args:
+        scenario: The scenario (:func:`~satfault_drake.scenario.load_scenario`); its fields are
+            checked as a loaded scenario's are, numpy numbers and arrays made Python's.
+        robot: The controller's model of the scenario's arm, or None to build it.
+
+    Returns:
+        The diagram, its plant, its systems by name and its loggers.
+
+    Raises:
+        ScenarioError: An argument or a field that is not allowed, or a scenario that does not
+            fit the arm (:func:`satfault_drake.checks.check_against_robot`); one line.
     """
     start = time.perf_counter()
+    check_scenario_argument(scenario, "build_diagram")
+    check_argument(
+        "build_diagram",
+        "robot",
+        robot,
+        robot is None or isinstance(robot, RobotModel),
+        "None, or the RobotModel of the scenario's robot",
+        ScenarioError,
+    )
     if robot is None:
         robot = RobotModel(scenario.robot)
     check_against_robot(scenario, robot)

@@ -89,6 +89,20 @@ def not_allowed(field: str, value: object, allowed: str) -> str:
     return f"{field}: {excerpt(value)} is not allowed; {allowed}"
 
 
+def check_argument(
+    function: str,
+    name: str,
+    value: object,
+    ok: bool,
+    allowed: str,
+    error: type[BadInput] = BadInput,
+) -> None:
+    """Refuses an argument of a public function unless ``ok``, as ``error`` (one line:
+    ``FUNCTION(NAME): VALUE is not allowed; ALLOWED``)."""
+    if not ok:
+        raise error(not_allowed(f"{function}({name})", value, allowed))
+
+
 # --------------------------------------------------------------------------------------------
 # Atomic writes.
 
@@ -508,8 +522,65 @@ def run_folder(run_dir: str | Path, needs: Sequence[str] = ("log.npz", "scenario
 # The --set language.
 
 
+# Deepest nesting of lists and mappings in a scenario, a sweep file or a --set value: the
+# schema nests a few levels; the bound is checked as the text is scanned, before PyYAML's
+# composer (recursive) or any check of the package builds or walks the data.
+MAX_YAML_DEPTH = 32
+
+
+class YamlRefused(yaml.YAMLError):  # type: ignore[misc]  # PyYAML ships no types
+    """What the scenario loader refuses in a YAML text's structure (no file name: the caller's
+    message adds it): nesting deeper than :data:`MAX_YAML_DEPTH`, a key given twice."""
+
+
 class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no types
-    """PyYAML's safe loader, also reading YAML 1.2 floats such as 1e-5 (YAML 1.1 wants 1.0e-5)."""
+    """PyYAML's safe loader, also reading YAML 1.2 floats such as 1e-5 (YAML 1.1 wants 1.0e-5),
+    refusing (:class:`YamlRefused`) nesting deeper than :data:`MAX_YAML_DEPTH` and a mapping
+    that gives a key twice (PyYAML keeps the last in silence)."""
+
+    # Nesting is counted by the scanner: each block level is an indentation it adds, each
+    # flow level a `[` or `{` it opens.
+    def add_indent(self, column: int) -> bool:
+        added: bool = super().add_indent(column)
+        if added:
+            self._check_depth()
+        return added
+
+    def fetch_flow_collection_start(self, token_class: Any) -> None:
+        super().fetch_flow_collection_start(token_class)
+        self._check_depth()
+
+    def _check_depth(self) -> None:
+        if len(self.indents) + self.flow_level > MAX_YAML_DEPTH:
+            raise YamlRefused(
+                f"lists and mappings nested more than {MAX_YAML_DEPTH} levels deep (line "
+                f"{self.line + 1}) are not allowed; a scenario's fields nest a few levels"
+            )
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, Any] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # `<<:` merges; a key given beside it overrides, as YAML says
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node.start_mark)
+                except TypeError:
+                    continue  # an unhashable key: the constructor names that error
+                if first is not key_node.start_mark:
+                    where = _places(first, key_node.start_mark)
+                    raise YamlRefused(
+                        f"the key {excerpt(key, 40)} is given twice ({where}); give each key once"
+                    )
+        return super().construct_mapping(node, deep=deep)
+
+
+def _places(first: Any, second: Any) -> str:
+    """Where a key given twice is: its two marks as lines (or columns of one line)."""
+    if first.line == second.line:
+        return f"line {first.line + 1}, columns {first.column + 1} and {second.column + 1}"
+    return f"lines {first.line + 1} and {second.line + 1}"
 
 
 _Loader.add_implicit_resolver(
@@ -538,7 +609,8 @@ def read_yaml_file(
     """A YAML file's text, checked before it is parsed (one-line ``error`` otherwise).
 
     Refused: a file over :data:`MAX_YAML_BYTES`, text that is not UTF-8 (Latin-1, UTF-16...),
-    and YAML aliases (:func:`refuse_aliases`). ``label`` names the file in the messages.
+    YAML aliases and nesting too deep (:func:`refuse_unsafe_yaml`). ``label`` names the file in
+    the messages.
     """
     path = Path(path)
     label = label or one_line(path, 200)
@@ -552,30 +624,41 @@ def read_yaml_file(
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise error(f"{label}: not UTF-8 text (byte {e.start}); save the file as UTF-8") from None
-    refuse_aliases(text, label, error)
+    refuse_unsafe_yaml(text, label, error)
     return text
 
 
-def refuse_aliases(text: str, label: str, error: type[BadInput] = BadInput) -> None:
-    """Refuses YAML aliases (``*name``), which let a small text expand without bound.
+def refuse_unsafe_yaml(text: str, label: str, error: type[BadInput] = BadInput) -> None:
+    """Refuses YAML aliases (``*name``), which let a small text expand without bound, and
+    nesting deeper than :data:`MAX_YAML_DEPTH`, in one pass over the text's events that stops
+    at the first.
 
     A text that is not YAML passes (the parser names that error later); so does an oversized
     one only through :func:`read_yaml_file` and :func:`parse_set`, which refuse it first.
     """
     try:
-        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        for event in yaml.parse(text, Loader=_Loader):
             if isinstance(event, yaml.AliasEvent):
                 raise error(
                     f"{label}: the YAML alias *{one_line(event.anchor, 40)} is not allowed; "
                     "write each value out (aliases can expand a small file without bound)"
                 )
+    except YamlRefused as e:
+        raise error(f"{label}: {e}") from None
     except yaml.YAMLError:
         return
 
 
-def parse_yaml(text: str) -> Any:
-    """Parses YAML text with the scenario loader (safe, YAML 1.2 floats)."""
-    return yaml.load(text, Loader=_Loader)
+def parse_yaml(text: str, label: str = "YAML", error: type[BadInput] = BadInput) -> Any:
+    """Parses YAML text with the scenario loader (safe, YAML 1.2 floats).
+
+    Raises ``error`` naming ``label`` for nesting deeper than :data:`MAX_YAML_DEPTH` and for a
+    key given twice in a mapping; ``yaml.YAMLError`` for text that is not YAML.
+    """
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except YamlRefused as e:
+        raise error(f"{label}: {e}") from None
 
 
 def parse_set(
@@ -597,9 +680,10 @@ def parse_set(
             raise BadInput(
                 not_allowed(where(i), item, f"a value of at most {MAX_VALUE_CHARS} characters")
             )
-        refuse_aliases(text, where(i))
+        label = f"{where(i)} {one_line(key.strip(), EXCERPT_CHARS)}"
+        refuse_unsafe_yaml(text, label)
         try:
-            overrides[key.strip()] = parse_yaml(text)
+            overrides[key.strip()] = parse_yaml(text, label)
         except yaml.YAMLError:
             raise BadInput(not_allowed(where(i), item, "the value must be YAML")) from None
     return overrides

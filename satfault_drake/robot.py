@@ -24,7 +24,7 @@ import pydrake.symbolic as sym
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.multibody.tree import JacobianWrtVariable, RotationalInertia
 
 from satfault_drake.ops import NUMERIC, NumericOps, SymbolicOps, variables
 from satfault_drake.scenario import MODELS_DIR, PACKAGE_PREFIX, RobotConfig, ScenarioError
@@ -77,24 +77,49 @@ def urdf_content(config: RobotConfig) -> bytes:
     return ElementTree.tostring(root, encoding="utf-8")
 
 
-def _refuse_bad_masses(config: RobotConfig, content: bytes) -> None:
-    """A link's mass negative or not a finite number: refused (Drake only warns)."""
+def _number(text: str | None) -> float:
+    try:
+        return float(text or "0")
+    except ValueError:
+        return math.nan
+
+
+def _refuse_unphysical(config: RobotConfig, content: bytes) -> None:
+    """Refuses what Drake would take with a warning, or fail on only when the run starts: a
+    link's mass negative or not a finite number, a rotational inertia that is not physically
+    valid (a principal moment < 0, or one above the sum of the other two), a mimic joint."""
     try:
         root = ElementTree.fromstring(content)
     except ElementTree.ParseError:
         return  # Drake's parser names the error
+    refused = f"robot.urdf: {config.urdf!r} is not allowed"
     for link in root.iter("link"):
         for mass in link.iter("mass"):
             text = mass.get("value", "0")
-            try:
-                value = float(text)
-            except ValueError:
-                value = math.nan
+            value = _number(text)
             if not (value >= 0 and math.isfinite(value)):
                 raise ScenarioError(
-                    f"robot.urdf: {config.urdf!r} is not allowed; link {link.get('name')!r} has "
-                    f"mass {text[:40]!r} (a link's mass must be a finite number >= 0 kg)"
+                    f"{refused}; link {link.get('name')!r} has mass {text[:40]!r} (a link's mass "
+                    "must be a finite number >= 0 kg)"
                 )
+        for inertia in link.iter("inertia"):
+            given = ", ".join(f"{k}={(inertia.get(k) or '0')[:20]}" for k in _INERTIA_ATTRIBUTES)
+            order = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")  # RotationalInertia's arguments
+            moments = [_number(inertia.get(k)) for k in order]
+            valid = all(math.isfinite(x) for x in moments)
+            if not (valid and RotationalInertia(*moments).CouldBePhysicallyValid()):
+                raise ScenarioError(
+                    f"{refused}; link {link.get('name')!r} has the inertia {given}, which is not "
+                    "physically valid (allowed: finite entries whose principal moments are >= 0 "
+                    "and each at most the sum of the other two)"
+                )
+    for joint in root.iter("joint"):
+        mimic = joint.find("mimic")
+        if mimic is not None and joint.get("type") != "fixed":
+            raise ScenarioError(
+                f"{refused}; joint {joint.get('name')!r} mimics joint {mimic.get('joint')!r}: a "
+                'mimic joint is not supported; weld it in the URDF (type="fixed")'
+            )
 
 
 ACTUATE = ("transmissions", "all_joints")
@@ -155,7 +180,7 @@ def add_robot(plant: MultibodyPlant, config: RobotConfig) -> None:
     """Parses the scenario's URDF into ``plant``, then welds ``robot.base_link`` and adds the
     actuators of ``robot.actuate: all_joints`` (before the plant is finalized)."""
     content = urdf_content(config)  # refuses a missing file or a bad mass_scale
-    _refuse_bad_masses(config, content)
+    _refuse_unphysical(config, content)
     X_WB = _base_pose(config)
     if config.actuate not in ACTUATE:
         raise ScenarioError(

@@ -21,23 +21,28 @@ import importlib.resources
 import math
 import re
 import typing
+from collections.abc import Callable, Mapping
+from os import PathLike
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from satfault_drake.files import (
     MAX_YAML_BYTES,
+    MAX_YAML_DEPTH,
     BadInput,
     bundled_names,
+    check_argument,
     excerpt,
     not_allowed,
     one_line,
     parse_yaml,
     read_yaml_file,
-    refuse_aliases,
+    refuse_unsafe_yaml,
     scenario_file,
 )
 
@@ -50,6 +55,8 @@ BACKENDS = ("symbolic", "python", "fused", "compiled")
 FUSED_BACKENDS = ("fused", "compiled")
 # At most this many logged samples (duration / log_period): the log is held in memory.
 MAX_LOG_SAMPLES = 10_000_000
+# Most steps in a row limits.stall_steps may count.
+MAX_STALL_STEPS = 1_000_000_000
 
 
 REGRESSORS = ("analytic", "from_urdf", "from_urdf_full")
@@ -68,6 +75,18 @@ class ScenarioError(BadInput):
 # :func:`satfault_drake.checks.check_against_robot`).
 
 
+# The ranges of the numbers a scenario gives (every one is bounded, so that no product of
+# them overflows): far beyond any arm's, and stated in the messages.
+MAX_LENGTH = 1e3  # positions, amplitudes and drifts of X^d [m, m/s], ρ, the base pose [m]
+MAX_ANGLE = 1e3  # phases, the base pose's angles [rad]
+MAX_FREQUENCY = 1e5  # angular frequencies of X^d [rad/s]
+MAX_GAIN = 1e9  # every gain and adaptation rate, K and K_delta
+MAX_TORQUE = 1e9  # finite torque limits and friction coefficients [N m, N m s/rad]
+MAX_TIME = 1e7  # duration, fault onset, max_step_size [s]
+MAX_PERIOD = 1.0  # sample periods: time_model.period, robot.plant_time_step [s]
+MASS_SCALE_RANGE = (1e-6, 1e6)
+
+
 def _require(ok: bool, field: str, value: Any, allowed: str) -> None:
     if not ok:
         raise ScenarioError(not_allowed(field, value, allowed))
@@ -77,12 +96,21 @@ def _finite(field: str, value: list[float]) -> None:
     _require(all(math.isfinite(x) for x in value), field, value, "finite numbers")
 
 
-def _positive(field: str, value: list[float]) -> None:
+def _bounded(field: str, value: list[float], bound: float, unit: str) -> None:
     _require(
-        all(math.isfinite(x) and x > 0 for x in value),
+        all(math.isfinite(x) and abs(x) <= bound for x in value),
         field,
         value,
-        "every entry must be finite and > 0 (a positive-definite diagonal gain)",
+        f"each entry finite, at most {bound:g} {unit} in size",
+    )
+
+
+def _positive(field: str, value: list[float]) -> None:
+    _require(
+        all(math.isfinite(x) and 0 < x <= MAX_GAIN for x in value),
+        field,
+        value,
+        f"every entry must be > 0 and <= {MAX_GAIN:g} (a positive-definite diagonal gain)",
     )
 
 
@@ -152,11 +180,19 @@ class RobotConfig:
     def check(self, path: str = "robot") -> None:
         _one_of(f"{path}.regressor", self.regressor, REGRESSORS)
         _require(
-            self.plant_time_step >= 0 and math.isfinite(self.plant_time_step),
+            0 <= self.plant_time_step <= MAX_PERIOD,
             f"{path}.plant_time_step",
             self.plant_time_step,
-            "must be 0 (continuous) or a positive period [s]",
+            f"must be 0 (continuous) or a positive period of at most {MAX_PERIOD:g} s",
         )
+        low, high = MASS_SCALE_RANGE
+        _require(
+            low <= self.mass_scale <= high,
+            f"{path}.mass_scale",
+            self.mass_scale,
+            f"must be in [{low:g}, {high:g}] (1 keeps the URDF's masses)",
+        )
+        _bounded(f"{path}.base_pose", self.base_pose, MAX_LENGTH, "(m or rad)")
         axes = self.task_axes
         _require(
             len(axes) > 0 and all(a in (0, 1, 2) for a in axes),
@@ -202,13 +238,19 @@ class TrajectoryConfig:
     harmonics: list[HarmonicConfig] = dc.field(default_factory=list)
 
     SIZES = {name: "p" for name in ("center", "rate", "amplitude", "frequency", "phase")}
+    # Each field's range (|entry| at most) and unit, the harmonics' alike.
+    BOUNDS = {
+        "center": (MAX_LENGTH, "m"), "rate": (MAX_LENGTH, "m/s"), "amplitude": (MAX_LENGTH, "m"),
+        "frequency": (MAX_FREQUENCY, "rad/s"), "phase": (MAX_ANGLE, "rad"),
+    }  # fmt: skip
 
     def check(self, path: str = "trajectory") -> None:
         for name in self.SIZES:
-            _finite(f"{path}.{name}", getattr(self, name))
+            _bounded(f"{path}.{name}", getattr(self, name), *self.BOUNDS[name])
         for k, harmonic in enumerate(self.harmonics):
             for name in HarmonicConfig.SIZES:
-                _finite(f"{path}.harmonics[{k}].{name}", getattr(harmonic, name))
+                field = f"{path}.harmonics[{k}].{name}"
+                _bounded(field, getattr(harmonic, name), *self.BOUNDS[name])
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
         _check_sizes(self, path, self.SIZES, sizes)
@@ -251,10 +293,10 @@ class GainsConfig:
         for name in ("K", "K_delta"):
             value = getattr(self, name)
             _require(
-                math.isfinite(value) and value >= 0,
+                0 <= value <= MAX_GAIN,
                 f"{path}.{name}",
                 value,
-                "must be finite and >= 0",
+                f"must be >= 0 and <= {MAX_GAIN:g}",
             )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -292,18 +334,18 @@ class ControllerConfig:
             self.delta_hat_max,
             "must be in (0, 1)",
         )
-        _require(self.nu > 0 and math.isfinite(self.nu), f"{path}.nu", self.nu, "must be > 0")
+        _require(0 < self.nu <= MAX_GAIN, f"{path}.nu", self.nu, f"must be > 0 and <= {MAX_GAIN:g}")
         _require(
-            math.isfinite(self.damping) and self.damping >= 0,
+            0 <= self.damping <= MAX_LENGTH,
             f"{path}.damping",
             self.damping,
-            "must be finite and >= 0 [m]",
+            f"must be >= 0 and <= {MAX_LENGTH:g} [m]",
         )
         _require(
-            self.tanh_epsilon > 0 and math.isfinite(self.tanh_epsilon),
+            0 < self.tanh_epsilon <= MAX_FREQUENCY,
             f"{path}.tanh_epsilon",
             self.tanh_epsilon,
-            "must be > 0",
+            f"must be > 0 and <= {MAX_FREQUENCY:g} [rad/s]",
         )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -326,17 +368,17 @@ class ActuatorConfig:
 
     def check(self, path: str = "actuator") -> None:
         _require(
-            all(u > 0 for u in self.u_max),
+            all(0 < u <= MAX_TORQUE or u == math.inf for u in self.u_max),
             f"{path}.u_max",
             self.u_max,
-            "every limit must be > 0 (.inf for no saturation)",
+            f"every limit must be > 0 and <= {MAX_TORQUE:g} N·m (.inf for no saturation)",
         )
         _require(all(0 <= d < 1 for d in self.delta), f"{path}.delta", self.delta, "each in [0, 1)")
         _require(
-            math.isfinite(self.fault_onset) and self.fault_onset >= 0,
+            0 <= self.fault_onset <= MAX_TIME,
             f"{path}.fault_onset",
             self.fault_onset,
-            "must be finite and >= 0 [s]",
+            f"must be >= 0 and <= {MAX_TIME:g} [s]",
         )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -377,10 +419,10 @@ class TimeModelConfig:
     def check(self, path: str = "time_model") -> None:
         _one_of(f"{path}.kind", self.kind, TIME_MODELS)
         _require(
-            self.period > 0 and math.isfinite(self.period),
+            0 < self.period <= MAX_PERIOD,
             f"{path}.period",
             self.period,
-            "must be > 0 [s]",
+            f"must be > 0 and <= {MAX_PERIOD:g} [s]",
         )
 
 
@@ -389,6 +431,8 @@ class TimeModelConfig:
 # optional, and a scenario without it runs the loop exactly as without the effect's block.
 
 VELOCITY_ESTIMATES = ("difference", "exact")
+# Most encoder counts per revolution (a 40-bit encoder).
+MAX_COUNTS = 2.0**40
 
 
 @dc.dataclass
@@ -412,17 +456,17 @@ class SensingConfig:
 
     def check(self, path: str = "sensing") -> None:
         _require(
-            all(math.isfinite(c) and c >= 0 for c in self.counts_per_revolution),
+            all(0 <= c <= MAX_COUNTS for c in self.counts_per_revolution),
             f"{path}.counts_per_revolution",
             self.counts_per_revolution,
-            "each finite and >= 0 (0: exact positions)",
+            f"each >= 0 and <= {MAX_COUNTS:g} (0: exact positions)",
         )
         _one_of(f"{path}.velocity", self.velocity, VELOCITY_ESTIMATES)
         _require(
-            self.cutoff_hz > 0 and not math.isnan(self.cutoff_hz),
+            0 < self.cutoff_hz <= MAX_FREQUENCY or self.cutoff_hz == math.inf,
             f"{path}.cutoff_hz",
             self.cutoff_hz,
-            "must be > 0 [Hz] (.inf: no filter)",
+            f"must be > 0 and <= {MAX_FREQUENCY:g} [Hz] (.inf: no filter)",
         )
         _require(self.order in (1, 2), f"{path}.order", self.order, "allowed: 1, 2")
 
@@ -449,16 +493,16 @@ class FrictionConfig:
         for name in ("viscous", "coulomb"):
             value = getattr(self, name)
             _require(
-                all(math.isfinite(c) and c >= 0 for c in value),
+                all(0 <= c <= MAX_TORQUE for c in value),
                 f"{path}.{name}",
                 value,
-                "each finite and >= 0",
+                f"each >= 0 and <= {MAX_TORQUE:g}",
             )
         _require(
-            math.isfinite(self.velocity_scale) and self.velocity_scale > 0,
+            1 / MAX_FREQUENCY <= self.velocity_scale <= MAX_FREQUENCY,
             f"{path}.velocity_scale",
             self.velocity_scale,
-            "must be finite and > 0 [rad/s]",
+            f"must be in [{1 / MAX_FREQUENCY:g}, {MAX_FREQUENCY:g}] [rad/s]",
         )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -543,7 +587,12 @@ class LimitsConfig:
             self.stall_step_size,
             "must be >= 0 [s] and finite (0: never stalled)",
         )
-        _require(self.stall_steps >= 1, f"{path}.stall_steps", self.stall_steps, "must be >= 1")
+        _require(
+            1 <= self.stall_steps <= MAX_STALL_STEPS,
+            f"{path}.stall_steps",
+            self.stall_steps,
+            f"must be >= 1 and <= {MAX_STALL_STEPS:g}",
+        )
 
 
 def _default_simulator() -> SimulatorConfig:
@@ -613,10 +662,10 @@ class Scenario:
         _one_of("backend", self.backend, BACKENDS)
         self.time_model.check("time_model")
         _require(
-            math.isfinite(self.duration) and self.duration > 0,
+            0 < self.duration <= MAX_TIME,
             "duration",
             self.duration,
-            "must be finite and > 0 [s]",
+            f"must be > 0 and <= {MAX_TIME:g} [s]",
         )
         _require(
             0 < self.log_period <= self.duration,
@@ -638,6 +687,19 @@ class Scenario:
             "simulator",
             f"accuracy={s.accuracy}, max_step_size={s.max_step_size}",
             "both must be > 0",
+        )
+        _require(s.accuracy <= 1, "simulator.accuracy", s.accuracy, "must be > 0 and <= 1")
+        _require(
+            s.max_step_size <= MAX_TIME,
+            "simulator.max_step_size",
+            s.max_step_size,
+            f"must be > 0 and <= {MAX_TIME:g} [s]",
+        )
+        _require(
+            0 <= s.target_realtime_rate <= MAX_GAIN,
+            "simulator.target_realtime_rate",
+            s.target_realtime_rate,
+            f"must be >= 0 and <= {MAX_GAIN:g} (0: as fast as it goes)",
         )
         # (a run starts at t = 0: the log, the trajectory and the fault onset count from it)
         _require(s.start_time == 0, "simulator.start_time", s.start_time, "must be 0 [s]")
@@ -740,14 +802,133 @@ def _check_raw(data: Any, schema: Any, path: str) -> None:
         for i, value in enumerate(data):
             _check_raw(value, item, f"{path}[{i}]")
         return
-    ok = {
-        float: lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+    problem = _leaf_problem(data, schema, path)
+    if problem is not None:
+        raise ScenarioError(problem)
+
+
+# A text field holds text: no lone surrogates (half of a UTF-16 pair, which no file name,
+# terminal or UTF-8 file can take) and no control characters; a description may hold tabs
+# and line breaks.
+_NOT_TEXT = re.compile("[\ud800-\udfff\x00-\x1f\x7f-\x9f]")
+_NOT_TEXT_OF_DESCRIPTION = re.compile("[\ud800-\udfff\x00-\x08\x0b-\x1f\x7f-\x9f]")
+
+
+def _is_number(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        float(v)  # an integer beyond the range of a float does not fit
+    except OverflowError:
+        return False
+    return True
+
+
+def _leaf_problem(value: Any, tp: Any, path: str) -> str | None:
+    """Why ``value`` cannot be a field of type ``tp`` (a number, an integer, a text, true or
+    false), as a one-line message naming ``path``; None when it can."""
+    ok: Callable[[Any], bool] | None = {
+        float: _is_number,
         int: lambda v: isinstance(v, int) and not isinstance(v, bool),
         str: lambda v: isinstance(v, str),
         bool: lambda v: isinstance(v, bool),
-    }.get(schema)
-    if ok is not None and not ok(data):
-        raise ScenarioError(f"{path}: expected {_type_name(schema)}, got {excerpt(data)}")
+    }.get(tp)
+    if ok is not None and not ok(value):
+        if tp is float and isinstance(value, int) and not isinstance(value, bool):
+            return not_allowed(path, value, "a number within a float's range (about 1.8e308)")
+        return f"{path}: expected {_type_name(tp)}, got {excerpt(value)}"
+    if isinstance(value, str):
+        text = _NOT_TEXT_OF_DESCRIPTION if path.endswith("description") else _NOT_TEXT
+        bad = text.search(value)
+        if bad is not None:
+            what = "a lone surrogate" if bad[0] >= "\ud800" else "a control character"
+            return not_allowed(
+                path,
+                value,
+                f"text without control characters or lone surrogates ({what}, "
+                f"{bad[0]!r}, at character {bad.start()})",
+            )
+    return None
+
+
+def plain_value(value: Any, path: str, depth: int = 0) -> Any:
+    """A value given by a program as YAML would give it: numpy numbers and arrays as Python
+    numbers and lists, tuples as lists, subclasses of bool, int, float and str as those.
+
+    Other objects are left as they are, for the checks to refuse naming ``path``. Raises
+    :class:`ScenarioError` for lists and mappings nested deeper than ``MAX_YAML_DEPTH``.
+    """
+    if depth > MAX_YAML_DEPTH:
+        raise ScenarioError(
+            f"{path}: lists and mappings nested more than {MAX_YAML_DEPTH} levels deep are not "
+            "allowed; a scenario's fields nest a few levels"
+        )
+    if isinstance(value, np.ndarray | np.generic):
+        value = value.tolist()  # (a numpy scalar's tolist() is its Python value)
+    for kind in (bool, int, float, str):  # bool first: a bool is an int
+        if isinstance(value, kind):
+            return kind(value)
+    if isinstance(value, list | tuple):
+        return [plain_value(v, f"{path}[{i}]", depth + 1) for i, v in enumerate(value)]
+    if isinstance(value, dict):
+        return {k: plain_value(v, f"{path}.{k}", depth + 1) for k, v in value.items()}
+    return value
+
+
+def check_types(config: Any, path: str = "scenario") -> None:
+    """Checks that a config object's fields (a :class:`Scenario`, as a program may have set
+    them) hold values of their types, and makes them the values a loaded scenario holds.
+
+    Numpy numbers and arrays become Python numbers and lists, an integer given to a number
+    field a float. Raises :class:`ScenarioError` naming the field. Drake's own configs
+    (``simulator``) type their fields themselves.
+    """
+    hints = typing.get_type_hints(type(config))
+    for f in dc.fields(config):
+        full = f.name if path == "scenario" else f"{path}.{f.name}"
+        setattr(config, f.name, _checked(getattr(config, f.name), hints[f.name], full))
+
+
+def check_scenario_argument(scenario: Any, function: str) -> "Scenario":
+    """A scenario handed to the public function ``function``, checked as a loaded one is: its
+    type, each field's type (:func:`check_types`) and value (:meth:`Scenario.check`).
+
+    Raises :class:`ScenarioError`, one line naming the argument or the field.
+    """
+    check_argument(
+        function,
+        "scenario",
+        scenario,
+        isinstance(scenario, Scenario),
+        "a Scenario (load_scenario(FILE_OR_NAME) makes one)",
+        ScenarioError,
+    )
+    check_types(scenario)
+    scenario.check()
+    return typing.cast(Scenario, scenario)
+
+
+def _checked(value: Any, tp: Any, path: str) -> Any:
+    if _optional_of(tp) is not tp:
+        if value is None:
+            return None
+        tp = _optional_of(tp)
+    if isinstance(tp, type) and (dc.is_dataclass(tp) or hasattr(tp, "__fields__")):
+        if not isinstance(value, tp):
+            raise ScenarioError(f"{path}: expected a {tp.__name__}, got {excerpt(value)}")
+        if dc.is_dataclass(tp):
+            check_types(value, path)
+        return value
+    value = plain_value(value, path)
+    if typing.get_origin(tp) is list:
+        if not isinstance(value, list):
+            raise ScenarioError(f"{path}: expected {_type_name(tp)}, got {excerpt(value)}")
+        (item,) = typing.get_args(tp)
+        return [_checked(v, item, f"{path}[{i}]") for i, v in enumerate(value)]
+    problem = _leaf_problem(value, tp, path)
+    if problem is not None:
+        raise ScenarioError(problem)
+    return float(value) if tp is float else value
 
 
 def _resolve_paths(scenario: Scenario, base_dir: Path) -> None:
@@ -773,14 +954,65 @@ def load_scenario(
     :func:`satfault_drake.files.bundled_names`).
 
     ``overrides`` maps dotted field paths (``"actuator.u_max"``) to values, merged on top of the
-    file as ``satfault run --set`` does. Raises :class:`ScenarioError` on any bad input.
+    file as ``satfault run --set`` does; numpy numbers and arrays count as the Python numbers
+    and lists they hold.
+
+    Args:
+        filename: The scenario file (str or pathlib.Path), or a bundled scenario's name.
+        data: The scenario as YAML text, instead of ``filename``.
+        overrides: Dotted field paths (``"actuator.u_max[1]"``) and their values.
+        validate_it: Whether to check the fields (:meth:`Scenario.check`).
+
+    Returns:
+        The scenario, its relative paths resolved against the file's folder.
+
+    Raises:
+        ScenarioError: On any bad input, one line naming the field or the argument.
     """
+    _check_load_arguments(filename, data, overrides, validate_it)
     loaded, base_dir = read_typed_yaml(Scenario, filename, data, "scenario", overrides)
     scenario = typing.cast(Scenario, loaded)
     _resolve_paths(scenario, base_dir)
     if validate_it:
         scenario.check()
     return scenario
+
+
+def _check_load_arguments(filename: Any, data: Any, overrides: Any, validate_it: Any) -> None:
+    name = "load_scenario"
+    check_argument(
+        name,
+        "filename",
+        filename,
+        filename is None
+        or (isinstance(filename, str | PathLike) and not _NOT_TEXT.search(str(filename))),
+        "a scenario file (str or pathlib.Path) or a bundled scenario's name",
+        ScenarioError,
+    )
+    check_argument(
+        name, "data", data, data is None or isinstance(data, str), "YAML text (str)", ScenarioError
+    )
+    if (filename is None) == (data is None):
+        given = "both" if filename is not None else "neither"
+        raise ScenarioError(f"{name}: give exactly one of filename and data (got {given})")
+    check_argument(
+        name,
+        "overrides",
+        overrides,
+        overrides is None
+        or (isinstance(overrides, Mapping) and all(isinstance(k, str) for k in overrides)),
+        "a mapping of dotted field paths to values, e.g. {'duration': 1.0, 'actuator.u_max[1]': "
+        "20.0}",
+        ScenarioError,
+    )
+    check_argument(
+        name,
+        "validate_it",
+        validate_it,
+        isinstance(validate_it, bool | np.bool_),
+        "True or False",
+        ScenarioError,
+    )
 
 
 def read_typed_yaml(
@@ -814,9 +1046,9 @@ def read_typed_yaml(
         text, base_dir = typing.cast(str, data), Path.cwd()
         if len(text) > MAX_YAML_BYTES:
             raise ScenarioError(f"{label}: more than {MAX_YAML_BYTES} characters is not allowed")
-        refuse_aliases(text, label, ScenarioError)
+        refuse_unsafe_yaml(text, label, ScenarioError)
     try:
-        raw = parse_yaml(text)
+        raw = parse_yaml(text, label, ScenarioError)  # no key twice, no deep nesting
     except yaml.YAMLError as e:
         first = str(e).splitlines()[0] if str(e) else "not YAML"
         raise ScenarioError(f"{label}: not a YAML file ({one_line(first, 200)})") from None
@@ -825,7 +1057,7 @@ def read_typed_yaml(
     if not isinstance(raw, dict):
         raise ScenarioError(f"{label}: expected a mapping of fields at the top")
     for key, value in (overrides or {}).items():
-        _set_dotted(raw, key, value, schema)
+        _set_dotted(raw, key, plain_value(value, key), schema)
     _check_raw(raw, schema, "")
     try:
         dumped = yaml.safe_dump(raw)

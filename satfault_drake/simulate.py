@@ -15,6 +15,7 @@ import json
 import math
 import time
 from collections.abc import Callable
+from os import PathLike
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +28,9 @@ from satfault_drake.diagram import LOG_SIGNALS, BuiltDiagram, build_diagram
 from satfault_drake.files import (
     RUN_FOLDER_FILES,
     ProgressBar,
+    RunFolderError,
     atomic_folder,
+    check_argument,
     is_nonempty_folder,
     read_log,
     read_summary,
@@ -35,7 +38,13 @@ from satfault_drake.files import (
     runtime_warnings,
 )
 from satfault_drake.robot import condition_number
-from satfault_drake.scenario import Scenario, dump_scenario, load_scenario
+from satfault_drake.scenario import (
+    Scenario,
+    ScenarioError,
+    check_scenario_argument,
+    dump_scenario,
+    load_scenario,
+)
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
 
@@ -357,7 +366,21 @@ def simulate(
 
     An ``out_dir`` that exists and is not empty is refused (FileExistsError) before the run,
     unless ``force``.
+
+    Args:
+        scenario: The scenario (:func:`~satfault_drake.scenario.load_scenario`).
+        out_dir: The run folder to write (str or pathlib.Path), or None to write nothing.
+        force: Whether to replace a previous run folder at ``out_dir``.
+        progress: Whether to draw a progress bar on stderr.
+
+    Returns:
+        The run: its log, summary and diagram.
+
+    Raises:
+        ScenarioError: An argument or a field that is not allowed; one line.
+        FileExistsError: ``out_dir`` holds something and ``force`` is False.
     """
+    _check_simulate_arguments(scenario, out_dir, force, progress)
     if out_dir is not None:
         _refuse_nonempty(Path(out_dir), force)
     result = run_simulation(scenario, progress=progress)
@@ -366,8 +389,38 @@ def simulate(
     return result
 
 
+def _check_simulate_arguments(scenario: Any, out_dir: Any, force: Any, progress: Any) -> None:
+    check_scenario_argument(scenario, "simulate")
+    check_argument(
+        "simulate",
+        "out_dir",
+        out_dir,
+        out_dir is None or (isinstance(out_dir, str | PathLike) and "\0" not in str(out_dir)),
+        "None, or a folder's path (str or pathlib.Path)",
+        ScenarioError,
+    )
+    for name, value in (("force", force), ("progress", progress)):
+        ok = isinstance(value, bool | np.bool_)
+        check_argument("simulate", name, value, ok, "True or False", ScenarioError)
+
+
 def load_log(run_dir: str | Path) -> dict[str, np.ndarray]:
-    """Reads a run's log.npz (a run folder, or the file) back as a dict of arrays."""
+    """Reads a run's log.npz (a run folder, or the file) back as a dict of arrays.
+
+    Args:
+        run_dir: A run folder, or a log's .npz file (str or pathlib.Path).
+
+    Returns:
+        The logged signals by name (``t`` the sample times).
+
+    Raises:
+        RunFolderError: ``run_dir`` is not a path, or no readable log; one line.
+    """
+    ok = isinstance(run_dir, str | PathLike) and "\0" not in str(run_dir)
+    check_argument(
+        "load_log", "run_dir", run_dir, ok, "a run folder or .npz file (str or pathlib.Path)",
+        RunFolderError,
+    )  # fmt: skip
     return read_log(run_dir)
 
 

@@ -30,7 +30,7 @@ from satfault_drake.files import (
     one_line,
     parse_set,
     read_yaml_file,
-    refuse_aliases,
+    refuse_unsafe_yaml,
     scenario_file,
 )
 from satfault_drake.scenario import (
@@ -49,6 +49,8 @@ COLOR_SCALES = ("auto", "linear", "log")
 AXIS_KINDS = ("values", "linspace", "geomspace", "uniform", "loguniform", "choices")
 # At most this many runs in one sweep (points times scenarios): a guard against a typo'd count.
 MAX_RUNS = 1_000_000
+# The random mode's seeds: numpy's generator takes any integer >= 0; a 64-bit one is ample.
+MAX_SEED = 2**63 - 1
 # A sweep file larger than this is refused before it is parsed (sweep files are a few lines).
 MAX_SWEEP_BYTES = 256 * 1024
 # The first line of the output folder's sweep.yaml: the digest of what determines the rows.
@@ -363,7 +365,7 @@ def _check_text(filename: str | Path | None, data: str | None) -> None:
     text = typing.cast(str, data)
     if len(text.encode("utf-8", "replace")) > MAX_SWEEP_BYTES:
         raise SweepError(f"sweep: more than {MAX_SWEEP_BYTES} bytes is not allowed")
-    refuse_aliases(text, "sweep", SweepError)
+    refuse_unsafe_yaml(text, "sweep", SweepError)
 
 
 def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -> Sweep:
@@ -391,6 +393,8 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
         raise _err("samples", cfg.samples, "mode random needs samples >= 1")
     if cfg.mode == "random" and cfg.samples > MAX_RUNS:
         raise _err("samples", cfg.samples, f"at most {MAX_RUNS} runs in one sweep")
+    if not 0 <= cfg.seed <= MAX_SEED:
+        raise _err("seed", cfg.seed, f"an integer in [0, {MAX_SEED}] (2^63 - 1)")
     if cfg.mode == "grid" and cfg.samples != 0:
         raise _err("samples", cfg.samples, "only for mode random (a grid runs every combination)")
     if cfg.color_scale not in COLOR_SCALES:
