@@ -434,29 +434,45 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from satfault_drake.identify import identify_run, write_json
+    from satfault_drake.identify import IdentifyRefused, identify_run, write_json
 
     out = Path(args.out)
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
     _refuse_existing([out], args.force)
-    result = identify_run(
-        args.run_dir,
-        args.scenario,
-        method=args.method,
-        window=args.window,
-        lam=args.lam,
-        velocity=args.velocity,
-        smooth=args.smooth,
-        torque_sample=args.torque_sample,
-        start=args.start,
-        max_condition=args.max_condition,
-    )
+    try:
+        result = identify_run(
+            args.run_dir,
+            args.scenario,
+            method=args.method,
+            window=args.window,
+            lam=args.lam,
+            velocity=args.velocity,
+            smooth=args.smooth,
+            torque_sample=args.torque_sample,
+            start=args.start,
+            exclude=args.exclude,
+            max_condition=args.max_condition,
+            max_residual=args.max_residual,
+        )
+    except IdentifyRefused as e:  # the log does not support an estimate: nothing written
+        print(f"satfault: error: {one_line(e)}", file=sys.stderr)
+        return EXIT_STOPPED
     write_json(result, out, force=args.force)
+    excluded = result.info["excluded"]
+    note = ""
+    if excluded:
+        spans = ", ".join(f"{s['t_from']:.3g}-{s['t_to']:.3g} s" for s in excluded[:3])
+        more = f" and {len(excluded) - 3} more" if len(excluded) > 3 else ""
+        reasons = sorted({r for s in excluded for r in s["reasons"]})
+        note = (
+            f"; excluded {spans}{more} ({result.info['excluded_fraction']:.0%} of the log: "
+            f"{'; '.join(reasons)})"
+        )
     print(
         f"{args.run_dir}: {result.method} form, {result.rows} rows, condition "
         f"{result.condition:.3g}, residual RMS {result.residual_rms:.3g} "
-        f"({result.info['residual_relative']:.2g} of the data) -> {out}"
+        f"({result.info['residual_relative']:.2g} of the data){note} -> {out}"
     )
     return EXIT_OK
 
@@ -830,8 +846,12 @@ def make_parser() -> argparse.ArgumentParser:
         "log's q, q̇ (or its estimate) and τ_applied, without q̈: the filtered momentum "
         "λ/(s+λ)[ṗ − Cᵀq̇ + G] = λ/(s+λ)τ (default) or the energy balance over windows "
         "(satfault_drake/identify.py). Writes theta, theta_std, the 95 % intervals, the "
-        "condition number of the scaled data and the URDF's theta_true as JSON. A log that "
-        "does not excite every parameter is refused (exit status 2, nothing written).",
+        "condition number of the scaled data and the URDF's theta_true as JSON. The stretches "
+        "the log cannot resolve (a transient faster than its period, a filtered v, a "
+        "saturated torque) are left out and listed (--exclude none keeps them). A log that "
+        "does not excite every parameter is refused (exit status 2), and so is a fit that "
+        "does not explain the data (relative residual above --max-residual, exit status 3); "
+        "nothing is written then.",
         "examples:\n"
         "  satfault run diagrams/touch_identify_excitation.yaml --out runs/touch_id\n"
         "  satfault identify runs/touch_id --out runs/touch_theta.json\n"
@@ -891,6 +911,22 @@ def make_parser() -> argparse.ArgumentParser:
         default=0.0,
         metavar="SECONDS",
         help="use the log from this time on (skip a start-up transient; default 0)",
+    )
+    ident.add_argument(
+        "--exclude",
+        default="auto",
+        choices=idf.EXCLUDE_MODES,
+        help="auto (default): leave out the stretches the log does not resolve (q and v "
+        "disagree between samples, τ faster than the log period, τ at its limit); none: "
+        "keep every sample",
+    )
+    ident.add_argument(
+        "--max-residual",
+        type=float,
+        default=idf.MAX_RESIDUAL,
+        metavar="FRACTION",
+        help=f"refuse a fit whose relative residual ‖ΦΘ−y‖/‖y‖ is larger (default "
+        f"{idf.MAX_RESIDUAL:g})",
     )
     ident.add_argument(
         "--max-condition",

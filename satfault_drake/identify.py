@@ -89,10 +89,43 @@ MAX_CONDITION = 1.0e3
 RANK_TOL = 1.0e-10
 # The signals a log must hold.
 REQUIRED_SIGNALS = ("t", "q", "v", "tau_applied")
+# What is left out of the fit by default (``exclude="auto"``): the stretches the log cannot
+# resolve (:func:`unresolved_stretches`); ``"none"`` keeps every sample from --start on.
+EXCLUDE_MODES = ("auto", "none")
+# Largest estimated error of the trapezoid over one sample interval, relative to the log's
+# typical step (of q for the motion, of h·τ for the torque), for the interval to count as
+# resolved. A smooth signal of angular frequency ω sampled every h leaves a relative error of
+# about (ωh)²/12: 1 % is ω up to about 1/(3h), a sixth of the Nyquist rate. The exciting
+# runs of diagrams/ stay under 1e-4 outside their first 0.3 s; a start-up transient that
+# changes the torque by 10³ N·m within a log period reaches 1–100.
+RESOLUTION_TOL = 1.0e-2
+# A kept stretch between two excluded ones shorter than this many sample intervals is
+# excluded too: inside a transient the checks can pass by chance on an interval or two.
+MIN_SEGMENT = 10
+# Largest fraction of the log's duration that may be excluded. A transient, or a saturated
+# stretch, is a part of a log; a check failing over most of it says the signal itself is not
+# what the fit needs (a filtered, lagging v: 80 % excluded for a 20 Hz low-pass at 100 Hz,
+# and what is left, the slow stretches, biases Θ̂), or that the motion is not one to identify
+# from (mostly saturated).
+MAX_EXCLUDED = 0.5
+# Largest relative residual ‖ΦΘ̂ − y‖/‖y‖ of an accepted fit: the fit then leaves at most
+# 0.25 % of the rows' energy unexplained; what it does not explain and that correlates with Φ
+# biases Θ̂ by up to ``condition`` times that part. The exciting runs of diagrams/ give below
+# 3e-4 noise-free and below 7e-3 with the Touch's encoders (tests/test_identify.py), ten times
+# under this; an unmodelled joint friction of a tenth of the torque 0.13, an unresolved
+# start-up transient 0.8 to 0.95.
+MAX_RESIDUAL = 0.05
+# Which sample of a saturated torque counts as at its limit (relative tolerance on |τ| = ū).
+SATURATION_RTOL = 1.0e-9
 
 
 class IdentifyError(files.BadInput):
     """A log that cannot be identified from; the message is one line naming the path or field."""
+
+
+class IdentifyRefused(IdentifyError):  # noqa: N818 (a refusal, as BadInput names a kind)
+    """A fit whose result the log does not support (``satfault identify`` exits 3): one line
+    saying why and what to try."""
 
 
 @dataclass
@@ -334,6 +367,129 @@ def momentum_rows(
 
 
 # --------------------------------------------------------------------------------------------
+# What the log cannot resolve.
+
+
+@dataclass
+class Stretch:
+    """Consecutive sample intervals left out of the fit, [t_from, t_to], and why."""
+
+    t_from: float
+    t_to: float
+    reasons: list[str]
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"t_from": self.t_from, "t_to": self.t_to, "reasons": self.reasons}
+
+    def describe(self) -> str:
+        return f"{self.t_from:.4g}-{self.t_to:.4g} s ({', '.join(self.reasons)})"
+
+
+# The reasons an interval is left out, as :attr:`Stretch.reasons` names them.
+REASON_MOTION = "q and v disagree between samples"
+REASON_TORQUE = "torque changes faster than the log period"
+REASON_SATURATED = "torque at its limit"
+REASON_SHORT = f"fewer than {MIN_SEGMENT} intervals between excluded stretches"
+
+
+def _column_scales(x: np.ndarray) -> np.ndarray:
+    """Each column's RMS, floored at 1e-3 of the largest (a joint that barely moves or acts)."""
+    rms = np.sqrt(np.mean(x**2, axis=0))
+    top = float(rms.max()) if rms.size else 0.0
+    return np.maximum(rms, 1e-3 * top) if top > 0 else np.ones_like(rms)
+
+
+def saturated_samples(tau: np.ndarray, u_max: Any = None) -> np.ndarray:
+    """Samples (N,) where some joint's |τ| sits at a limit: the scenario's finite ``u_max``,
+    or a level the log holds exactly on three samples or more at its own largest |τ| (a clip
+    of the device's that the scenario does not state)."""
+    mag = np.abs(tau)
+    at = np.zeros(tau.shape, dtype=bool)
+    if u_max is not None and len(u_max) == tau.shape[1]:
+        limit = np.asarray(u_max, dtype=float)
+        finite = np.isfinite(limit)
+        at[:, finite] |= mag[:, finite] >= limit[finite] * (1.0 - SATURATION_RTOL)
+    top = mag.max(axis=0)
+    level = (mag >= top * (1.0 - SATURATION_RTOL)) & (top > 0)
+    held = level.sum(axis=0) >= 3
+    at[:, held] |= level[:, held]
+    return at.any(axis=1)
+
+
+def unresolved_stretches(
+    t: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray | None,
+    tau: np.ndarray,
+    torque_sample: str,
+    u_max: Any = None,
+) -> tuple[list[tuple[int, int]], list[Stretch]]:
+    """The stretches of the log it resolves (kept) and those it does not (excluded).
+
+    A sample interval [t_k, t_{k+1}] is excluded when (:data:`RESOLUTION_TOL`):
+
+    - the motion is not resolved: |q_{k+1} − q_k − h(v_k + v_{k+1})/2| exceeds the tolerance
+      times the joint's RMS step (only for the log's own ``v``: a transient faster than the
+      log period, or a filtered, lagging v);
+    - the torque is not resolved (a smooth τ, ``torque_sample`` trapezoid, only):
+      |τ_{k+1} − 2τ_k + τ_{k−1}|/12, the trapezoid's error estimate, exceeds the tolerance
+      times the joint's RMS τ at either end;
+    - the torque is at its limit at either end (:func:`saturated_samples`);
+    - it lies in a kept run of fewer than :data:`MIN_SEGMENT` intervals between two excluded
+      ones.
+
+    Args:
+        t: the sample times (N,), strictly increasing.
+        q: the positions (N, n).
+        v: the velocities (N, n) the fit uses when they are the log's own, else None.
+        tau: the applied torques (N, n).
+        torque_sample: how τ stands between samples (:data:`TORQUE_SAMPLES`, not auto).
+        u_max: the actuator's limits (n), or None.
+
+    Returns:
+        (kept, excluded): kept as (first, last) sample indices of each resolved stretch, in
+        order; excluded as :class:`Stretch` es, in order.
+    """
+    intervals = t.size - 1
+    why = [set() for _ in range(intervals)]
+    if v is not None:
+        dq = np.diff(q, axis=0)
+        gap = np.abs(dq - 0.5 * (v[1:] + v[:-1]) * np.diff(t)[:, None]) / _column_scales(dq)
+        for k in np.flatnonzero(gap.max(axis=1) > RESOLUTION_TOL):
+            why[k].add(REASON_MOTION)
+    if torque_sample == "trapezoid" and t.size >= 3:
+        curvature = np.abs(tau[2:] - 2.0 * tau[1:-1] + tau[:-2]) / 12.0 / _column_scales(tau)
+        for k in np.flatnonzero(curvature.max(axis=1) > RESOLUTION_TOL) + 1:
+            why[k - 1].add(REASON_TORQUE)
+            why[k].add(REASON_TORQUE)
+    for k in np.flatnonzero(saturated_samples(tau, u_max)):
+        for i in (k - 1, k):
+            if 0 <= i < intervals:
+                why[i].add(REASON_SATURATED)
+    good = np.array([not w for w in why], dtype=bool)
+    runs = _runs(good)
+    for a, b in runs:  # a short kept run between excluded ones (or at an end) goes too
+        if b - a < MIN_SEGMENT and not (a == 0 and b == intervals):
+            for i in range(a, b):
+                why[i].add(REASON_SHORT)
+            good[a:b] = False
+    kept = [(a, b) for a, b in _runs(good)]  # intervals a..b−1 = samples a..b
+    excluded = []
+    for a, b in _runs(~good):
+        reasons = set().union(*why[a:b])
+        order = (REASON_MOTION, REASON_TORQUE, REASON_SATURATED, REASON_SHORT)
+        excluded.append(Stretch(float(t[a]), float(t[b]), [r for r in order if r in reasons]))
+    return kept, excluded
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """The runs of True in ``mask`` as half-open index ranges [a, b)."""
+    padded = np.concatenate([[False], mask, [False]]).astype(np.int8)
+    change = np.flatnonzero(np.diff(padded))
+    return [(int(a), int(b)) for a, b in zip(change[::2], change[1::2], strict=True)]
+
+
+# --------------------------------------------------------------------------------------------
 # The estimate.
 
 
@@ -415,6 +571,107 @@ def least_squares(
     )
 
 
+def _bounded(option: str, value: float, low: float, high: float, what: str) -> None:
+    """Refuses ``value`` outside [low, high] in one line naming ``option`` and the range."""
+    if not (low * (1.0 - 1e-9) <= value <= high * (1.0 + 1e-9)):
+        raise IdentifyError(
+            files.not_allowed(option, value, f"from {low:.3g} to {high:.3g} {what}".rstrip())
+        )
+
+
+def check_options(
+    t: np.ndarray,
+    *,
+    method: str,
+    window: float,
+    lam: float,
+    velocity: str,
+    smooth: float,
+    max_condition: float,
+    max_residual: float,
+) -> None:
+    """Bounds every numeric option by the log it applies to, before anything is allocated.
+
+    Args:
+        t: the times of the samples the fit uses (from --start on).
+        method, window, lam, velocity, smooth, max_condition, max_residual: as
+            :func:`identify_log` takes them.
+
+    Raises:
+        IdentifyError: an option out of its range, in one line naming it and the range.
+    """
+    h = float(np.median(np.diff(t)))
+    length = float(t[-1] - t[0])
+    if method == "energy":  # at least 2 samples a window, at most one window in the log
+        _bounded("--window", window, 2.0 * h, length, "s (2 log periods to the log's length)")
+    else:  # the filter's time constant at least a log period, its memory 3/λ within the log
+        _bounded("--lambda", lam, 3.0 / length, 1.0 / h, "/s (3/(log length) to 1/(log period))")
+    if velocity == "positions":  # the fit over ±smooth within the log
+        _bounded("--smooth", smooth, 0.0, 0.5 * length, "s (0 to half the log's length)")
+    _bounded("--max-condition", max_condition, 1.0, 1.0 / RANK_TOL, "")
+    if not (0.0 < max_residual < 1.0):
+        raise IdentifyError(
+            files.not_allowed("--max-residual", max_residual, "a fraction in (0, 1)")
+        )
+
+
+def _segment_rows(
+    robot: Any,
+    t: np.ndarray,
+    q: np.ndarray,
+    v_log: np.ndarray,
+    tau: np.ndarray,
+    segments: list[tuple[int, int]],
+    *,
+    method: str,
+    window: float,
+    lam: float,
+    velocity: str,
+    smooth: float,
+    torque_sample: str,
+    label: str,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of (E) or (F) of each kept stretch, stacked (each stretch on its own: (F)'s
+    filters start again at its first sample, (E)'s windows lie inside it)."""
+    Phis, ys = [], []
+    for a, b in segments:
+        sl = slice(a, b + 1)
+        ts, qs, taus = t[sl], q[sl], tau[sl]
+        if velocity == "positions":
+            vs = velocity_from_positions(ts, qs, smooth, label)
+        else:
+            vs = v_log[sl]
+        if method == "energy":
+            if ts[-1] - ts[0] < window:
+                continue
+            rows = energy_rows(robot, ts, qs, vs, taus, window, torque_sample)
+        else:
+            rows = momentum_rows(robot, ts, qs, vs, taus, lam, torque_sample)
+        Phis.append(rows["Phi"])
+        ys.append(rows["y"])
+    if not Phis:
+        return np.zeros((0, robot.w)), np.zeros(0)
+    return np.vstack(Phis), np.concatenate(ys)
+
+
+def _what_to_try(excluded: list[Stretch]) -> str:
+    reasons = {r for s in excluded for r in s.reasons}
+    hints = []
+    if REASON_MOTION in reasons:
+        hints.append("--velocity positions if v is filtered")
+    if REASON_MOTION in reasons or REASON_TORQUE in reasons:
+        hints.append("a shorter log_period")
+    if REASON_SATURATED in reasons:
+        hints.append("a motion within the actuator's limits")
+    return ", ".join(hints)
+
+
+def _excluded_summary(excluded: list[Stretch], limit: int = 3) -> str:
+    shown = "; ".join(s.describe() for s in excluded[:limit])
+    more = f"; and {len(excluded) - limit} more" if len(excluded) > limit else ""
+    return f"excluded {shown}{more}"
+
+
 def identify_log(
     log: dict[str, np.ndarray],
     scenario: Scenario,
@@ -426,14 +683,44 @@ def identify_log(
     smooth: float = DEFAULT_SMOOTH,
     torque_sample: str = "auto",
     start: float = 0.0,
+    exclude: str = "auto",
     max_condition: float = MAX_CONDITION,
+    max_residual: float = MAX_RESIDUAL,
     label: str = "log",
     robot: Any = None,
 ) -> Identification:
     """Θ̂ in the order of the scenario's regressor from a log's q, q̇ (or its estimate) and τ.
 
-    ``start``: only the samples from this time on (a start-up transient faster than the log's
-    sample rate, e.g. 10³ N·m within 0.1 s logged at 100 Hz, is not integrated accurately).
+    By default (``exclude="auto"``) the stretches the log cannot resolve are left out
+    (:func:`unresolved_stretches`: a transient faster than the log period, e.g. a start-up
+    torque of 10³ N·m within 0.1 s logged at 100 Hz, a filtered v, a saturated torque); the
+    result's ``info["excluded"]`` lists them. A fit that leaves more than ``max_residual`` of
+    the data unexplained is refused.
+
+    Args:
+        log: the signals ``t``, ``q``, ``v``, ``tau_applied`` (:func:`read_log`).
+        scenario: the arm's scenario (its robot, time model and actuator limits).
+        method: the form, (E) ``energy`` or (F) ``momentum`` (:data:`METHODS`).
+        window: (E)'s window [s], from 2 log periods to the log's length.
+        lam: (F)'s filter rate λ [1/s], from 3/(log length) to 1/(log period).
+        velocity: q̇ from the log's ``v`` or from ``positions`` (:data:`VELOCITY_SOURCES`).
+        smooth: the half-width of that fit [s], from 0 to half the log's length.
+        torque_sample: how τ stands between samples (:data:`TORQUE_SAMPLES`).
+        start: only the samples from this time on [s].
+        exclude: ``auto`` leaves the unresolved stretches out, ``none`` keeps every sample.
+        max_condition: the largest condition of the scaled Φ accepted, 1 to 1/RANK_TOL.
+        max_residual: the largest relative residual accepted, in (0, 1).
+        label: the log's name in messages.
+        robot: the scenario's RobotModel, if already built.
+
+    Returns:
+        The :class:`Identification`.
+
+    Raises:
+        IdentifyError: bad input (an option out of its range, a log of the wrong shape, a
+            motion that does not excite every parameter), in one line naming it.
+        IdentifyRefused: a fit the log does not support (nothing resolved, the data not
+            explained, a non-finite result), in one line saying why and what to try.
     """
     from satfault_drake.robot import RobotModel
 
@@ -448,17 +735,29 @@ def identify_log(
             f"--torque-sample: {torque_sample!r} is not allowed; allowed: "
             f"{', '.join(TORQUE_SAMPLES)}"
         )
-    if not (math.isfinite(window) and window > 0):
+    if exclude not in EXCLUDE_MODES:
+        raise IdentifyError(
+            f"--exclude: {exclude!r} is not allowed; allowed: {', '.join(EXCLUDE_MODES)}"
+        )
+    for option, value in (
+        ("--window", window),
+        ("--lambda", lam),
+        ("--smooth", smooth),
+        ("--start", start),
+        ("--max-condition", max_condition),
+        ("--max-residual", max_residual),
+    ):
+        if not math.isfinite(value):
+            raise IdentifyError(files.not_allowed(option, value, "a finite number"))
+    if not window > 0:
         raise IdentifyError(f"--window: {window!r} is not allowed; a duration > 0 [s]")
-    if not (math.isfinite(smooth) and smooth >= 0):
+    if not smooth >= 0:
         raise IdentifyError(f"--smooth: {smooth!r} is not allowed; a half-width >= 0 [s]")
-    if not (math.isfinite(lam) and lam > 0):
+    if not lam > 0:
         raise IdentifyError(f"--lambda: {lam!r} is not allowed; a rate > 0 [1/s]")
-    if not (max_condition >= 1):
-        raise IdentifyError(f"--max-condition: {max_condition!r} is not allowed; at least 1")
     robot = robot or RobotModel(scenario.robot)
     keep = np.asarray(log["t"], dtype=float) >= start
-    if not (math.isfinite(start) and keep.sum() >= 3):
+    if keep.sum() < 3:
         raise IdentifyError(
             f"--start: {start!r} is not allowed; at least 3 samples must follow it "
             f"(the log ends at {float(log['t'][-1]):g} s)"
@@ -466,41 +765,106 @@ def identify_log(
     log = {k: np.asarray(log[k])[keep] for k in REQUIRED_SIGNALS}
     t = np.asarray(log["t"], dtype=float)
     q = np.asarray(log["q"], dtype=float)
+    v_log = np.asarray(log["v"], dtype=float)
     tau = np.asarray(log["tau_applied"], dtype=float)
-    if q.shape != (t.size, robot.n) or tau.shape != q.shape:
+    if q.shape != (t.size, robot.n) or tau.shape != q.shape or v_log.shape != q.shape:
         raise IdentifyError(
-            f"{label}: q and tau_applied have shapes {q.shape}, {tau.shape}; expected "
-            f"({t.size}, {robot.n}) for the scenario's {robot.n}-joint arm"
+            f"{label}: q, v and tau_applied have shapes {q.shape}, {v_log.shape}, {tau.shape}; "
+            f"expected ({t.size}, {robot.n}) for the scenario's {robot.n}-joint arm"
         )
+    check_options(
+        t,
+        method=method,
+        window=window,
+        lam=lam,
+        velocity=velocity,
+        smooth=smooth,
+        max_condition=max_condition,
+        max_residual=max_residual,
+    )
     torque_sample = resolve_torque_sample(scenario, t, torque_sample)
-    if velocity == "positions":
-        v = velocity_from_positions(t, q, smooth, label)
-    else:
-        v = np.asarray(log["v"], dtype=float)
-    if method == "energy":
-        if window > t[-1] - t[0]:
-            raise IdentifyError(
-                f"--window: {window:g} is not allowed; at most the log's length {t[-1] - t[0]:g} s"
+    h = float(np.median(np.diff(t)))
+    with files.runtime_warnings() as warned:
+        if exclude == "auto":
+            segments, excluded = unresolved_stretches(
+                t,
+                q,
+                v_log if velocity == "log" else None,
+                tau,
+                torque_sample,
+                getattr(scenario.actuator, "u_max", None),
             )
-        rows = energy_rows(robot, t, q, v, tau, window, torque_sample)
-    else:
-        rows = momentum_rows(robot, t, q, v, tau, lam, torque_sample)
-    correlated = None
-    if method == "momentum":  # the filter's memory: about 3/λ (5 %), plus the velocity fit
-        span = 3.0 / lam + (smooth if velocity == "positions" else 0.0)
-        correlated = (robot.n, int(math.ceil(span / float(np.median(np.diff(t))))))
-    fit = least_squares(rows["Phi"], rows["y"], label, max_condition, correlated)
+        else:
+            segments, excluded = [(0, t.size - 1)], []
+        kept_s = sum(float(t[b] - t[a]) for a, b in segments)
+        excluded_fraction = 1.0 - kept_s / float(t[-1] - t[0])
+        if excluded_fraction > MAX_EXCLUDED:
+            raise IdentifyRefused(
+                f"{label}: {excluded_fraction:.0%} of the log is not resolved at its {h:.3g} s "
+                f"period, more than {MAX_EXCLUDED:.0%} ({_excluded_summary(excluded)}); try "
+                f"{_what_to_try(excluded)}, or --exclude none to keep every sample"
+            )
+        Phi, y = _segment_rows(
+            robot,
+            t,
+            q,
+            v_log,
+            tau,
+            segments,
+            method=method,
+            window=window,
+            lam=lam,
+            velocity=velocity,
+            smooth=smooth,
+            torque_sample=torque_sample,
+            label=label,
+        )
+        if excluded and Phi.shape[0] <= robot.w:
+            raise IdentifyRefused(
+                f"{label}: too little of the log is left to fit ({_excluded_summary(excluded)}); "
+                f"try {_what_to_try(excluded)}, or a longer log"
+            )
+        correlated = None
+        if method == "momentum":  # the filter's memory: about 3/λ (5 %), plus the velocity fit
+            span = 3.0 / lam + (smooth if velocity == "positions" else 0.0)
+            correlated = (robot.n, int(math.ceil(span / h)))
+        fit = least_squares(Phi, y, label, max_condition, correlated)
+    if warned:
+        raise IdentifyRefused(
+            f"{label}: the fit's arithmetic is not finite ({warned[0]}): the log's values are "
+            "too large for its rows (a diverged run?); try --start after the stretch or a "
+            "log of a bounded motion"
+        )
+    numbers = [fit["theta"], fit["theta_std"], fit["ci95_low"], fit["ci95_high"]]
+    if not all(np.all(np.isfinite(x)) for x in numbers) or not math.isfinite(fit["residual_rms"]):
+        raise IdentifyRefused(
+            f"{label}: the fit gives non-finite parameters or intervals; try a log of an "
+            "exciting, bounded motion"
+        )
+    if not fit["residual_relative"] <= max_residual:
+        note = f"; {_excluded_summary(excluded)}" if excluded else ""
+        raise IdentifyRefused(
+            f"{label}: the fit does not explain the data: relative residual "
+            f"{fit['residual_relative']:.2g}, at most {max_residual:g} accepted{note}; try "
+            "--start after a transient, a log at a shorter log_period, an exciting motion "
+            "within the actuator's limits, or check that tau_applied is the torque the "
+            "scenario's arm received"
+        )
     names = list(getattr(robot.regressor, "names", [f"theta_{i + 1}" for i in range(robot.w)]))
     info: dict[str, Any] = {
         "regressor": scenario.robot.regressor,
         "urdf": scenario.robot.urdf,
-        "samples": int(t.size),
+        "samples": int(sum(b - a + 1 for a, b in segments)),
         "t_range": [float(t[0]), float(t[-1])],
         "velocity": velocity,
         "smooth_s": smooth if velocity == "positions" else None,
         "torque_sample": torque_sample,
         "residual_relative": fit["residual_relative"],
+        "residual_limit": max_residual,
         "condition_limit": max_condition,
+        "exclude": exclude,
+        "excluded": [s.as_dict() for s in excluded],
+        "excluded_fraction": excluded_fraction,
     }
     if method == "energy":
         info["window_s"] = window
