@@ -55,8 +55,7 @@ from pydrake.systems.primitives import (
 )
 
 from satfault_drake.checks import check_against_robot
-from satfault_drake.files import drake_errors
-from satfault_drake.files import check_argument
+from satfault_drake.files import check_argument, drake_errors
 from satfault_drake.robot import RobotModel, add_robot
 from satfault_drake.scenario import FUSED_BACKENDS, Scenario, ScenarioError, check_scenario_argument
 from satfault_drake.systems import (
