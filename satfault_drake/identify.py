@@ -594,8 +594,13 @@ def check_options(
 
     Args:
         t: the times of the samples the fit uses (from --start on).
-        method, window, lam, velocity, smooth, max_condition, max_residual: as
-            :func:`identify_log` takes them.
+        method: the fit's form, as :func:`identify_log` takes it.
+        window: the energy form's window [s].
+        lam: the momentum form's filter rate [1/s].
+        velocity: where q̇ comes from (``log`` or ``positions``).
+        smooth: the half-width of the positions' fit [s].
+        max_condition: the largest condition of the scaled data accepted.
+        max_residual: the largest unexplained fraction of the data accepted.
 
     Raises:
         IdentifyError: an option out of its range, in one line naming it and the range.
