@@ -271,7 +271,7 @@ class _Progress:
     PERIOD_S = 30.0
 
     def __init__(self, config) -> None:
-        self.reporter = config.pluginmanager.get_plugin("terminalreporter")
+        self.config = config
         self.total = 0
         self.done = 0
         self.start = time.monotonic()
@@ -289,14 +289,15 @@ class _Progress:
             return
         self.done += 1
         now = time.monotonic()
-        if now - self.last < self.PERIOD_S or not self.total or self.reporter is None:
+        reporter = self.config.pluginmanager.get_plugin("terminalreporter")
+        if now - self.last < self.PERIOD_S or not self.total or reporter is None:
             return
         self.last = now
         elapsed = now - self.start
         left = elapsed / self.done * max(self.total - self.done, 0)
-        self.reporter.write_line(
-            f"progress: {self.done} of {self.total} tests in {elapsed:.0f} s; "
-            f"about {left / 60:.1f} min left"
+        reporter.write(  # on a line of its own, between the dots of -q
+            f"\nprogress: {self.done} of {self.total} tests in {elapsed:.0f} s; "
+            f"about {left / 60:.1f} min left\n"
         )
 
 
