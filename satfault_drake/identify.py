@@ -43,9 +43,20 @@ the independent stretches of that length.
 
 q̇ is the log's ``v`` (``velocity="log"``: the simulated velocity, or the device's own estimate)
 or, with ``velocity="positions"``, the slope of a zero-phase local quadratic fit of the logged q
-over ±``smooth`` s (offline; a causal filtered estimate lags, and the lag biases Θ̂).
+over ±``smooth`` s (offline; a causal filtered estimate lags, and the lag biases Θ̂). The
+noise of that estimate enters Φ itself (q̇ in M q̇ and Cᵀq̇, quadratically), which biases Θ̂
+in a way the residual does not show: ``theta_std`` then adds, in quadrature, the change of Θ̂
+when the fit's half-width doubles (``velocity_fit_sensitivity``).
 A log whose scaled Φ has a condition above :data:`MAX_CONDITION`, or is rank deficient (a
 constant pose gives Φ = 0), is refused: some parameter is not excited.
+
+What the log cannot resolve is left out by default (:func:`unresolved_stretches`): the
+sample intervals where the logged q and v disagree (a transient faster than the log period, a
+filtered v), where a smooth τ changes faster than the log period, or where τ is at its limit.
+(F) starts its filters again after each excluded stretch, (E) keeps only the windows inside
+the kept ones. A fit is refused (:class:`IdentifyRefused`) when more than
+:data:`MAX_EXCLUDED` of the log is excluded, when its relative residual ‖ΦΘ̂ − y‖/‖y‖
+exceeds :data:`MAX_RESIDUAL`, or when its arithmetic is not finite.
 """
 
 from __future__ import annotations
@@ -401,8 +412,17 @@ def _column_scales(x: np.ndarray) -> np.ndarray:
 
 def saturated_samples(tau: np.ndarray, u_max: Any = None) -> np.ndarray:
     """Samples (N,) where some joint's |τ| sits at a limit: the scenario's finite ``u_max``,
-    or a level the log holds exactly on three samples or more at its own largest |τ| (a clip
-    of the device's that the scenario does not state)."""
+    or a level the log holds exactly on three samples or more at its own largest |τ| while
+    taking other values elsewhere (a clip of the device's that the scenario does not state; a
+    constant torque is no clip).
+
+    Args:
+        tau: the applied torques (N, n).
+        u_max: the actuator's limits (n), .inf for none; or None.
+
+    Returns:
+        A boolean (N,): True where some joint is at its limit.
+    """
     mag = np.abs(tau)
     at = np.zeros(tau.shape, dtype=bool)
     if u_max is not None and len(u_max) == tau.shape[1]:
@@ -411,7 +431,7 @@ def saturated_samples(tau: np.ndarray, u_max: Any = None) -> np.ndarray:
         at[:, finite] |= mag[:, finite] >= limit[finite] * (1.0 - SATURATION_RTOL)
     top = mag.max(axis=0)
     level = (mag >= top * (1.0 - SATURATION_RTOL)) & (top > 0)
-    held = level.sum(axis=0) >= 3
+    held = (level.sum(axis=0) >= 3) & (np.ptp(mag, axis=0) > 0)
     at[:, held] |= level[:, held]
     return at.any(axis=1)
 
@@ -829,6 +849,33 @@ def identify_log(
             span = 3.0 / lam + (smooth if velocity == "positions" else 0.0)
             correlated = (robot.n, int(math.ceil(span / h)))
         fit = least_squares(Phi, y, label, max_condition, correlated)
+        sensitivity = None
+        if velocity == "positions":  # Θ̂'s change when the velocity fit's half-width doubles
+            wider = min(2.0 * smooth, 0.5 * float(t[-1] - t[0]))
+            Phi2, y2 = _segment_rows(
+                robot,
+                t,
+                q,
+                v_log,
+                tau,
+                segments,
+                method=method,
+                window=window,
+                lam=lam,
+                velocity=velocity,
+                smooth=wider,
+                torque_sample=torque_sample,
+                label=label,
+            )
+            if Phi2.shape == Phi.shape:
+                norms = np.linalg.norm(Phi2, axis=0)
+                norms[norms == 0] = 1.0
+                theta2 = np.linalg.lstsq(Phi2 / norms, y2, rcond=None)[0] / norms
+                sensitivity = np.abs(theta2 - fit["theta"])
+                quantile = (fit["ci95_high"] - fit["theta"]) / fit["theta_std"]
+                fit["theta_std"] = np.sqrt(fit["theta_std"] ** 2 + sensitivity**2)
+                fit["ci95_low"] = fit["theta"] - quantile * fit["theta_std"]
+                fit["ci95_high"] = fit["theta"] + quantile * fit["theta_std"]
     if warned:
         raise IdentifyRefused(
             f"{label}: the fit's arithmetic is not finite ({warned[0]}): the log's values are "
@@ -858,6 +905,7 @@ def identify_log(
         "t_range": [float(t[0]), float(t[-1])],
         "velocity": velocity,
         "smooth_s": smooth if velocity == "positions" else None,
+        "velocity_fit_sensitivity": None if sensitivity is None else sensitivity.tolist(),
         "torque_sample": torque_sample,
         "residual_relative": fit["residual_relative"],
         "residual_limit": max_residual,
