@@ -10,8 +10,9 @@
 Exit status: 0 for success (a completed run, equal logs), 1 for logs that differ (compare),
 2 for bad input refused before anything was written, with one line ``satfault: error: ...``,
 3 for a run that stopped early (diverged, failed, interrupted), with one line saying what and
-when. Every output file is written to a temporary file and renamed into place, so a failed
-command leaves no partial output.
+when, or an estimate `identify` refuses (the log does not support it), with one line saying
+why and what to try. Every output file is written to a temporary file and renamed into
+place, so a failed command leaves no partial output.
 """
 
 from __future__ import annotations
@@ -464,9 +465,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
     if excluded:
         spans = ", ".join(f"{s['t_from']:.3g}-{s['t_to']:.3g} s" for s in excluded[:3])
         more = f" and {len(excluded) - 3} more" if len(excluded) > 3 else ""
-        reasons = sorted({r for s in excluded for r in s["reasons"]})
+        reasons = list(dict.fromkeys(r for s in excluded for r in s["reasons"]))
         note = (
-            f"; excluded {spans}{more} ({result.info['excluded_fraction']:.0%} of the log: "
+            f"; excluded {spans}{more} ({result.info['excluded_fraction']:.1%} of the log: "
             f"{'; '.join(reasons)})"
         )
     print(

@@ -219,9 +219,7 @@ def test_the_made_logs_are_what_they_claim(logs, robot):
 
 def test_a_fast_start_transient_is_excluded_and_theta_is_right(capsys, logs, robot, tmp_path):
     for method in identify.METHODS:
-        data, stdout = identified(
-            capsys, logs["fast"], tmp_path, "--method", method, real=method == "momentum"
-        )
+        data, stdout = identified(capsys, logs["fast"], tmp_path, "--method", method)
         assert_right(data, robot)
         first = data["excluded"][0]
         assert first["t_from"] == 0.0 and 0.1 <= first["t_to"] <= 0.5, data["excluded"]
@@ -327,7 +325,6 @@ def test_window_is_bounded_by_the_log_before_allocating(capsys, logs, tmp_path, 
         "--window",
         window,
         needles=("--window", "from 0.02 to 4 s"),
-        real=window == "1e-10",
     )
 
 
