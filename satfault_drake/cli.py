@@ -875,7 +875,8 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         default=idf.DEFAULT_WINDOW,
         metavar="SECONDS",
-        help=f"window of the energy form (default {idf.DEFAULT_WINDOW:g} s)",
+        help=f"window of the energy form (default {idf.DEFAULT_WINDOW:g} s; from 2 log periods to "
+        "the log's length)",
     )
     ident.add_argument(
         "--lambda",
@@ -883,7 +884,8 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         default=idf.DEFAULT_LAMBDA,
         metavar="PER_SECOND",
-        help=f"λ of the momentum form's filter λ/(s+λ) (default {idf.DEFAULT_LAMBDA:g} /s)",
+        help=f"λ of the momentum form's filter λ/(s+λ) (default {idf.DEFAULT_LAMBDA:g} /s; from "
+        "3/(log length) to 1/(log period))",
     )
     ident.add_argument(
         "--velocity",
@@ -897,7 +899,8 @@ def make_parser() -> argparse.ArgumentParser:
         type=float,
         default=idf.DEFAULT_SMOOTH,
         metavar="SECONDS",
-        help=f"half-width of that fit (default {idf.DEFAULT_SMOOTH:g} s)",
+        help=f"half-width of that fit (default {idf.DEFAULT_SMOOTH:g} s; at most half the log's "
+        "length)",
     )
     ident.add_argument(
         "--torque-sample",
