@@ -71,6 +71,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     source = scenario_file(args.scenario)
     check_output_folder(out, args.force, inputs=[source] if source else [])  # before the work
     built = build_diagram(scenario)
+    if built.robot.notes:
+        print(f"satfault: note: {built.robot.notes}", file=sys.stderr)
     warnings = pre_run_warnings(scenario, built.robot)
     for warning in warnings:
         print(f"satfault: warning: {warning}", file=sys.stderr)
@@ -80,6 +82,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     write_run(result, out, force=args.force)
     s = result.summary
     m = s["metrics"]
+    if s["joint_limit_warning"]:
+        print(f"satfault: warning: {s['joint_limit_warning']}", file=sys.stderr)
     if s["status"] != "completed":
         print(
             f"satfault: run {s['status']} at t = {s['t_end']:.4g} s: {s['reason']} "

@@ -13,7 +13,10 @@ Every block that needs kinematics or the regressor calls this module; none copie
 
 from __future__ import annotations
 
+import dataclasses as dc
+import logging
 import math
+import re
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,11 +24,12 @@ from xml.etree import ElementTree
 
 import numpy as np
 import pydrake.symbolic as sym
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from satfault_drake.files import not_allowed
 from satfault_drake.ops import NUMERIC, NumericOps, SymbolicOps, variables
 from satfault_drake.scenario import MODELS_DIR, PACKAGE_PREFIX, RobotConfig, ScenarioError
 
@@ -38,22 +42,197 @@ def urdf_path(urdf: str) -> Path:
 
 
 _INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+# The children of a <joint> that a locked (fixed) joint no longer has.
+_MOTION_TAGS = ("axis", "limit", "mimic", "dynamics", "safety_controller", "calibration")
+# The joint types a lock welds (one position each).
+LOCKABLE = ("revolute", "continuous", "prismatic")
 
 
-def urdf_content(config: RobotConfig) -> bytes:
-    """The URDF the arm is parsed from: the file's bytes, its masses scaled by ``mass_scale``.
+@dc.dataclass
+class PreparedUrdf:
+    """The URDF as the arm is parsed from it (:func:`prepare_urdf`).
 
-    With ``mass_scale`` = 1 these are the file's own bytes. Otherwise every ``<mass value>``
-    and ``<inertia>`` entry is multiplied by it, and relative mesh paths become absolute
-    ``file://`` URIs (the text is parsed from a string, which has no directory of its own).
+    ``content`` is the text parsed: the file's own bytes when nothing had to change
+    (``as_file``: the file itself is parsed, so Drake's messages name it), else the text with
+    the collision geometry left out, the locked joints welded and the masses scaled.
+    ``packages`` are the packages found for its ``package://`` URIs (name -> folder) and
+    ``notes`` say, one phrase each, what was mapped, ignored or locked.
+    """
+
+    path: Path
+    content: bytes
+    as_file: bool
+    packages: dict[str, str]
+    notes: list[str]
+
+
+def _package_name(xml: Path) -> str | None:
+    try:
+        name = ElementTree.parse(xml).getroot().findtext("name")
+    except (ElementTree.ParseError, OSError):
+        return None
+    return name.strip() if name and name.strip() else None
+
+
+def upstream_packages(folder: Path) -> dict[str, str]:
+    """The package.xml files in ``folder`` and each folder above it, by package name.
+
+    As Drake's ``PackageMap::PopulateUpstreamToDirectory``: the nearest package of a name wins.
+    """
+    found: dict[str, str] = {}
+    for here in (folder, *folder.parents):
+        xml = here / "package.xml"
+        if xml.is_file():
+            name = _package_name(xml)
+            if name is not None and name not in found:
+                found[name] = str(here)
+    return found
+
+
+def _mapped_folder(name: str, rests: list[str], folder: Path) -> Path | None:
+    """The folder a URI's package ``name`` stands for, when no package.xml names it: the
+    nearest folder above the URDF named ``name``, else the nearest one holding every path
+    the URIs give after the name."""
+    above = (folder, *folder.parents)
+    for here in above:
+        if here.name == name and here.is_dir():
+            return here
+    for here in above:
+        if rests and all((here / rest).exists() for rest in rests):
+            return here
+    return None
+
+
+def _known_packages(config: RobotConfig) -> set[str]:
+    names = {"satfault_drake", "drake", "drake_models"}
+    for folder in config.package_paths:
+        name = _package_name(Path(folder) / "package.xml")
+        if name:
+            names.add(name)
+    return names
+
+
+def _origin(element: ElementTree.Element) -> RigidTransform:
+    origin = element.find("origin")
+    xyz = [0.0, 0.0, 0.0] if origin is None else _floats(origin.get("xyz"), 3)
+    rpy = [0.0, 0.0, 0.0] if origin is None else _floats(origin.get("rpy"), 3)
+    return RigidTransform(RollPitchYaw(rpy), xyz)
+
+
+def _floats(text: str | None, size: int) -> list[float]:
+    if not text:
+        return [0.0] * size
+    values = [float(x) for x in text.split()]
+    if len(values) != size:
+        raise ValueError(text)
+    return values
+
+
+def _lock(joint: ElementTree.Element, value: float, field: str) -> None:
+    """Turns ``joint`` into a fixed joint at ``value`` [rad or m]: its origin then carries the
+    motion of the joint at that position (a rotation about, or a shift along, its axis)."""
+    kind = joint.get("type", "")
+    name = joint.get("name", "")
+    if kind not in LOCKABLE:
+        raise ScenarioError(
+            not_allowed(
+                field,
+                value,
+                f"joint {name!r} is {kind!r}; a lock welds a revolute, "
+                "continuous or prismatic joint",
+            )
+        )
+    if not math.isfinite(value):
+        raise ScenarioError(not_allowed(field, value, "a finite position [rad or m]"))
+    limit = joint.find("limit")
+    if kind != "continuous" and limit is not None:
+        lower = float(limit.get("lower", "-inf") or "-inf")
+        upper = float(limit.get("upper", "inf") or "inf")
+        if lower < upper and not lower - 1e-12 <= value <= upper + 1e-12:
+            raise ScenarioError(
+                not_allowed(field, value, f"within joint {name!r}'s limits [{lower:g}, {upper:g}]")
+            )
+    element = joint.find("axis")
+    text = element.get("xyz") if element is not None else None
+    axis = np.array(_floats(text or "1 0 0", 3))
+    if not np.linalg.norm(axis) > 0:
+        raise ValueError(f"joint {name!r} has axis {text!r}")
+    axis = axis / np.linalg.norm(axis)
+    if kind == "prismatic":
+        motion = RigidTransform(axis * value)
+    else:
+        from pydrake.common.eigen_geometry import AngleAxis
+
+        motion = RigidTransform(RotationMatrix(AngleAxis(value, axis)), np.zeros(3))
+    X = _origin(joint) @ motion
+    for tag in _MOTION_TAGS + ("origin",):
+        for child in joint.findall(tag):
+            joint.remove(child)
+    rpy = RollPitchYaw(X.rotation()).vector()
+    origin = ElementTree.Element(
+        "origin",
+        xyz=" ".join(repr(float(x)) for x in X.translation()),
+        rpy=" ".join(repr(float(x)) for x in rpy),
+    )
+    joint.insert(0, origin)
+    joint.set("type", "fixed")
+
+
+def _apply_locks(root: ElementTree.Element, config: RobotConfig) -> list[str]:
+    joints = {j.get("name", ""): j for j in root.iter("joint") if j.get("type") is not None}
+    locked = []
+    for name, value in config.lock_joints.items():
+        field = f"robot.lock_joints.{name}"
+        if name not in joints:
+            movable = [n for n, j in joints.items() if j.get("type") in LOCKABLE]
+            shown = ", ".join(movable[:12]) + (" ..." if len(movable) > 12 else "")
+            raise ScenarioError(not_allowed(field, value, f"no such joint; the URDF's: {shown}"))
+        _lock(joints[name], float(value), field)
+        locked.append(f"{name} = {float(value):g}")
+    for transmission in list(root.iter("transmission")):
+        names = {j.get("name") for j in transmission.iter("joint")}
+        if names & set(config.lock_joints):
+            root.remove(transmission)
+    for name, joint in joints.items():
+        mimic = joint.find("mimic")
+        if joint.get("type") == "fixed" or mimic is None:
+            continue
+        leader = mimic.get("joint", "")
+        both = [name] if leader in config.lock_joints else [leader, name]
+        fix = ", ".join(f"{n}: VALUE" for n in both)
+        flags = " ".join(f"--lock {n}=VALUE" for n in both)
+        raise ScenarioError(
+            f"robot.lock_joints: joint {name!r} is a <mimic> of {leader!r} and is not locked "
+            "(a coupling the controller's model has not); weld it at a position: "
+            f"robot.lock_joints: {{{fix}}} (satfault init {flags})"
+        )
+    return locked
+
+
+def prepare_urdf(config: RobotConfig) -> PreparedUrdf:
+    """The URDF of ``config`` ready to parse, with what was found and changed.
+
+    * The packages of its ``package://`` URIs: package.xml files in the URDF's folder and the
+      folders above it (:func:`upstream_packages`), then, for a name no package.xml gives, a
+      folder above the URDF of that name (or holding the URIs' paths).
+    * Its ``<collision>`` elements are left out (the controller uses no contact), so any mesh
+      format a collision names (STL, DAE...) loads.
+    * ``robot.lock_joints`` welds each named joint at its position; a ``<mimic>`` joint left
+      unlocked is refused.
+    * ``robot.mass_scale`` scales every ``<mass>`` and ``<inertia>``.
+
+    When the text changes, relative mesh paths become absolute ``file://`` URIs (the text is
+    parsed from a string, which has no directory of its own).
+
+    Raises:
+        ScenarioError: a missing file, a bad ``mass_scale``, a lock that does not fit the
+            URDF, or a ``<mimic>`` joint left unlocked.
     """
     path = urdf_path(config.urdf)
     if not path.is_file():
         raise ScenarioError(f"robot.urdf: {config.urdf!r} is not allowed; no such file")
     data = path.read_bytes()
     scale = config.mass_scale
-    if scale == 1.0:
-        return data
     if not (scale > 0 and math.isfinite(scale)):
         raise ScenarioError(
             f"robot.mass_scale: {scale!r} is not allowed; must be a positive number "
@@ -62,19 +241,73 @@ def urdf_content(config: RobotConfig) -> bytes:
     try:
         root = ElementTree.fromstring(data)
     except ElementTree.ParseError as e:
+        if scale != 1.0 or config.lock_joints:
+            raise ScenarioError(f"robot.urdf: {config.urdf!r} does not load ({e})") from None
+        return PreparedUrdf(path, data, True, {}, [])  # Drake's parser names the error
+    notes: list[str] = []
+    changed = False
+    collisions = 0
+    for link in root.iter("link"):
+        for collision in link.findall("collision"):
+            link.remove(collision)
+            collisions += 1
+    if collisions:
+        changed = True
+        notes.append(
+            f"{collisions} <collision> element(s) ignored (the controller uses no contact)"
+        )
+    try:
+        locked = _apply_locks(root, config)
+    except ScenarioError:
+        raise
+    except ValueError as e:  # an origin or axis that is not numbers
         raise ScenarioError(f"robot.urdf: {config.urdf!r} does not load ({e})") from None
-    for inertial in root.iter("inertial"):
-        for mass in inertial.iter("mass"):
-            mass.set("value", repr(scale * float(mass.get("value", "0"))))
-        for inertia in inertial.iter("inertia"):
-            for key in _INERTIA_ATTRIBUTES:
-                if key in inertia.attrib:
-                    inertia.set(key, repr(scale * float(inertia.get(key))))
+    if locked:
+        changed = True
+        notes.append(f"joint(s) locked: {', '.join(locked)}")
+    if scale != 1.0:
+        changed = True
+        for inertial in root.iter("inertial"):
+            for mass in inertial.iter("mass"):
+                mass.set("value", repr(scale * float(mass.get("value", "0"))))
+            for inertia in inertial.iter("inertia"):
+                for key in _INERTIA_ATTRIBUTES:
+                    if key in inertia.attrib:
+                        inertia.set(key, repr(scale * float(inertia.get(key))))
+    packages = upstream_packages(path.parent.resolve())
+    known = _known_packages(config) | set(packages)
+    wanted: dict[str, list[str]] = {}
+    for element in root.iter():
+        uri = element.get("filename", "")
+        if uri.startswith("package://"):
+            name, _, rest = uri[len("package://") :].partition("/")
+            if name and name not in known:
+                wanted.setdefault(name, []).append(rest)
+    for name, rests in wanted.items():
+        folder = _mapped_folder(name, rests, path.parent.resolve())
+        if folder is not None:
+            packages[name] = str(folder)
+            notes.append(f"package {name!r} mapped to {folder} (no package.xml names it)")
+    if not changed:
+        return PreparedUrdf(path, data, True, packages, notes)
     for mesh in root.iter("mesh"):
         name = mesh.get("filename", "")
         if name and "://" not in name and not Path(name).is_absolute():
             mesh.set("filename", (path.parent / name).resolve().as_uri())
-    return ElementTree.tostring(root, encoding="utf-8")
+    return PreparedUrdf(path, ElementTree.tostring(root, encoding="utf-8"), False, packages, notes)
+
+
+def urdf_content(config: RobotConfig) -> bytes:
+    """The URDF the arm is parsed from (:func:`prepare_urdf`): the file's bytes when nothing
+    changes, else the text with its collisions left out, its locked joints welded and its
+    masses scaled by ``mass_scale``."""
+    return prepare_urdf(config).content
+
+
+def urdf_notes(config: RobotConfig) -> str:
+    """One line saying what loading the URDF mapped, ignored or locked ("" for nothing)."""
+    notes = prepare_urdf(config).notes
+    return f"robot.urdf: {'; '.join(notes)}" if notes else ""
 
 
 def _refuse_bad_masses(config: RobotConfig, content: bytes) -> None:
@@ -151,10 +384,55 @@ def _add_packages(parser: Parser, config: RobotConfig) -> None:
             ) from None
 
 
+class _OnceEach(logging.Filter):
+    """Drake's parse warnings (its ``drake`` logger) while a URDF is parsed, each printed once.
+
+    A warning Drake repeats for each joint or line ("The tag 'safety_controller' ... will be
+    ignored") is printed the first time, with how many times it was given, and not again when
+    the same URDF is parsed again (the controller's model, the simulated plant, the replay).
+    """
+
+    _seen: set[tuple[str, str]] = set()
+    _LOCATION = re.compile(r"^\S+?:\d+: (warning|error): ")
+
+    def __init__(self, source: str) -> None:
+        super().__init__()
+        self.source = source
+        self.held: dict[str, int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = self._LOCATION.sub("", record.getMessage())
+        self.held[text] = self.held.get(text, 0) + 1
+        return False
+
+    def __enter__(self) -> _OnceEach:
+        logging.getLogger("drake").addFilter(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        logger = logging.getLogger("drake")
+        logger.removeFilter(self)
+        for text, count in self.held.items():
+            if (self.source, text) in self._seen:
+                continue
+            self._seen.add((self.source, text))
+            times = f" ({count} times)" if count > 1 else ""
+            logger.warning(f"{self.source}: {text}{times}")
+
+
 def add_robot(plant: MultibodyPlant, config: RobotConfig) -> None:
     """Parses the scenario's URDF into ``plant``, then welds ``robot.base_link`` and adds the
-    actuators of ``robot.actuate: all_joints`` (before the plant is finalized)."""
-    content = urdf_content(config)  # refuses a missing file or a bad mass_scale
+    actuators of ``robot.actuate: all_joints`` (before the plant is finalized).
+
+    The URDF is taken as :func:`prepare_urdf` gives it: its packages found, its collision
+    geometry left out, its locked joints welded. Drake's parse warnings are printed once each
+    in a process (:class:`_OnceEach`), however many plants are parsed from the URDF.
+
+    Raises:
+        ScenarioError: the URDF does not load, or ``robot`` fields that do not fit it.
+    """
+    prepared = prepare_urdf(config)  # refuses a missing file, a bad mass_scale or lock
+    content = prepared.content
     _refuse_bad_masses(config, content)
     X_WB = _base_pose(config)
     if config.actuate not in ACTUATE:
@@ -164,11 +442,16 @@ def add_robot(plant: MultibodyPlant, config: RobotConfig) -> None:
     parser = Parser(plant)
     parser.package_map().Add("satfault_drake", str(MODELS_DIR.parent))
     _add_packages(parser, config)
+    package_map = parser.package_map()
+    for name, folder in prepared.packages.items():
+        if not package_map.Contains(name):
+            package_map.Add(name, folder)
     try:
-        if config.mass_scale == 1.0:
-            models = parser.AddModels(str(urdf_path(config.urdf)))  # Drake's messages name it
-        else:
-            models = parser.AddModelsFromString(content.decode("utf-8"), "urdf")
+        with _OnceEach(str(prepared.path)):
+            if prepared.as_file:
+                models = parser.AddModels(str(prepared.path))  # Drake's messages name it
+            else:
+                models = parser.AddModelsFromString(content.decode("utf-8"), "urdf")
     except Exception as e:
         raise ScenarioError(
             f"robot.urdf: {config.urdf!r} does not load ({str(e).splitlines()[0]})"
@@ -481,6 +764,8 @@ class RobotModel:
             ) from None
         self.plant = plant
         self.config = config
+        # What loading the URDF mapped, ignored or locked, in one line ("" for nothing).
+        self.notes = urdf_notes(config)
         self.n = plant.num_velocities()
         if plant.num_positions() != self.n:
             free = [plant.get_body(b).name() for b in plant.GetFloatingBaseBodies()]
@@ -556,6 +841,16 @@ class RobotModel:
                 "URDF: give one limit per joint"
             )
         return limits
+
+    def joint_limits(self) -> tuple[list[str], np.ndarray, np.ndarray]:
+        """Each joint's name and its URDF position limits (lower, upper), in joint order
+        (±inf where the URDF gives none, as for a continuous joint)."""
+        names = [""] * self.n
+        for joint in _moving_joints(self.plant):
+            names[joint.position_start()] = joint.name()
+        lower = np.asarray(self.plant.GetPositionLowerLimits(), dtype=float)
+        upper = np.asarray(self.plant.GetPositionUpperLimits(), dtype=float)
+        return names, lower, upper
 
     # ---- kinematics ---------------------------------------------------------------------
 

@@ -148,6 +148,15 @@ class RobotConfig:
     # Folders of the user's own ROS packages (each with its package.xml) whose package:// URLs
     # the URDF uses, meshes for instance; relative paths are relative to the scenario file.
     package_paths: list[str] = dc.field(default_factory=list)
+    # Joints welded at a position, {joint name: position [rad or m]}: a gripper's fingers, a
+    # redundant joint, both joints of a <mimic> pair (which the controller's model cannot
+    # couple: an unlocked <mimic> joint is refused). A locked joint is no longer one of the
+    # arm's n joints; its position must lie within its URDF limits.
+    lock_joints: dict[str, float] = dc.field(default_factory=dict)
+    # Whether the plant holds each joint within its URDF position limits (Drake's joint
+    # limits, a discrete plant's: needs plant_time_step > 0). Either way summary.json reports
+    # each joint's excursion against its limits, and a run that passes one warns.
+    enforce_joint_limits: bool = False
 
     def check(self, path: str = "robot") -> None:
         _one_of(f"{path}.regressor", self.regressor, REGRESSORS)
@@ -165,6 +174,15 @@ class RobotConfig:
             "entries must be world axes 0, 1 or 2",
         )
         _require(len(set(axes)) == len(axes), f"{path}.task_axes", axes, "no repeats")
+        for name, value in self.lock_joints.items():
+            _finite(f"{path}.lock_joints.{name}", [value])
+        _require(
+            not self.enforce_joint_limits or self.plant_time_step > 0,
+            f"{path}.enforce_joint_limits",
+            self.enforce_joint_limits,
+            "Drake enforces joint limits on a discrete plant only: set robot.plant_time_step "
+            "> 0 (e.g. 0.001)",
+        )
 
 
 @dc.dataclass
@@ -733,6 +751,15 @@ def _check_raw(data: Any, schema: Any, path: str) -> None:
             _check_raw(value, fields[key], full)
         return
     origin = typing.get_origin(schema)
+    if origin is dict:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{path}: expected a mapping, got {excerpt(data)}")
+        _, item = typing.get_args(schema)
+        for key, value in data.items():
+            if not isinstance(key, str):
+                raise ScenarioError(f"{path}: expected names as keys, got {excerpt(key)}")
+            _check_raw(value, item, f"{path}.{key}")
+        return
     if origin is list:
         if not isinstance(data, list):
             raise ScenarioError(f"{path}: expected {_type_name(schema)}, got {excerpt(data)}")

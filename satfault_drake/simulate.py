@@ -131,6 +131,55 @@ def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
     }
 
 
+def joint_limit_report(
+    log: dict[str, np.ndarray], names: list[str], lower: np.ndarray, upper: np.ndarray
+) -> tuple[dict[str, dict[str, Any]], str | None]:
+    """Each joint's excursion against its URDF limits, and one warning line if any was passed.
+
+    Per joint name: ``lower``, ``upper`` (None where unlimited), ``min_q``, ``max_q`` over the
+    log, ``beyond`` (how far past its nearer limit it went, 0 within them) and ``first_t`` (the
+    first time it passed one, None if never).
+
+    Args:
+        log: a run's log (``t`` and ``q``).
+        names, lower, upper: each joint's name and limits (:meth:`RobotModel.joint_limits`).
+
+    Returns:
+        The report by joint name, and the warning (None when every joint stayed within).
+    """
+    t, q = np.asarray(log["t"]), np.asarray(log["q"]).reshape(len(log["t"]), -1)
+    report: dict[str, dict[str, Any]] = {}
+    passed = []
+    for j, name in enumerate(names):
+        if t.size == 0:
+            break
+        lo, hi = float(lower[j]), float(upper[j])
+        below, above = lo - q[:, j], q[:, j] - hi
+        out = np.flatnonzero((below > 0) | (above > 0))
+        beyond = max(0.0, float(below.max()), float(above.max()))
+        report[name] = {
+            "lower": lo if math.isfinite(lo) else None,
+            "upper": hi if math.isfinite(hi) else None,
+            "min_q": float(q[:, j].min()),
+            "max_q": float(q[:, j].max()),
+            "beyond": beyond,
+            "first_t": float(t[out[0]]) if out.size else None,
+        }
+        if out.size:
+            worst = float(q[:, j].min()) if below.max() > above.max() else float(q[:, j].max())
+            limit = lo if below.max() > above.max() else hi
+            passed.append(
+                f"q{j + 1} ({name}) reached {worst:.4g} (limit {limit:.5g}) from t = "
+                f"{t[out[0]]:.3g} s"
+            )
+    if not passed:
+        return report, None
+    return report, (
+        f"joint limits passed (the URDF's, not enforced: robot.enforce_joint_limits): "
+        f"{'; '.join(passed)}"
+    )
+
+
 def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]:
     """The loggers' samples as the log format's arrays."""
     n = built.robot.n
@@ -278,6 +327,9 @@ def run_simulation(
         log = collect_log(built, context)
         wall_s = time.perf_counter() - start  # the log's collection included (a readout's)
         run_metrics = metrics(log, duration)
+        limits, limit_warning = joint_limit_report(log, *built.robot.joint_limits())
+        if limit_warning is not None and scenario.robot.enforce_joint_limits:
+            limit_warning = limit_warning.replace("not enforced", "enforced, reached")
     summary = {
         "scenario": scenario.name,
         "law": scenario.controller.law,
@@ -296,6 +348,9 @@ def run_simulation(
         "warnings": list(warnings),
         "runtime_warnings": numeric,
         "metrics": run_metrics,
+        "robot_notes": built.robot.notes,
+        "joint_limits": limits,
+        "joint_limit_warning": limit_warning,
     }
     return RunResult(log=log, summary=summary, built=built)
 
