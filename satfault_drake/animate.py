@@ -139,13 +139,33 @@ def _view_direction(task_axes: list[int]) -> np.ndarray:
     return direction / np.linalg.norm(direction)
 
 
+# The camera's distance leaves this factor of the scene's bounding sphere in view (the links'
+# meshes reach past their frames' origins).
+CAMERA_MARGIN = 1.3
+
+
 def _camera(points: np.ndarray, direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A camera position and target that frame ``points`` (3, N) seen from ``direction``."""
+    """A camera position and target that frame ``points`` (3, N) seen from ``direction``:
+    the sphere around their bounding box, CAMERA_MARGIN times larger, fills the field of view."""
     lo, hi = points.min(axis=1), points.max(axis=1)
     centre = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.1)
-    distance = 1.1 * radius / np.tan(np.radians(CAMERA_FOV / 2))
+    distance = CAMERA_MARGIN * radius / np.sin(np.radians(CAMERA_FOV / 2))
     return centre + distance * direction, centre
+
+
+def body_points(plant: object, context: object, q: np.ndarray) -> np.ndarray:
+    """Every body's origin in the world (3, N), the base and the welded links among them, at
+    the first, middle and last logged configurations: what the camera must keep in view."""
+    from pydrake.multibody.tree import BodyIndex
+
+    out = []
+    for k in sorted({0, len(q) // 2, len(q) - 1}):
+        plant.SetPositions(context, q[k])  # type: ignore[attr-defined]
+        for i in range(plant.num_bodies()):  # type: ignore[attr-defined]
+            body = plant.get_body(BodyIndex(i))  # type: ignore[attr-defined]
+            out.append(body.EvalPoseInWorld(context).translation())
+    return np.array(out).T
 
 
 def _overlay(scenario: Scenario, joint_names: list[str]) -> str:
@@ -328,7 +348,7 @@ def _animation_html(log: dict[str, np.ndarray], scenario: Scenario, fps: float) 
     visualizer.PublishRecording()
 
     meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=CAMERA_FOV, near=0.01, far=1000.0))
-    scene = np.hstack([ee_path, desired, *joint_path])
+    scene = np.hstack([ee_path, desired, *joint_path, body_points(plant, plant_context, q)])
     camera, target = _camera(scene, view)
     meshcat.SetCameraPose(camera, target)
     page = meshcat.StaticHtml()

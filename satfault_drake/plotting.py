@@ -453,44 +453,194 @@ def _joint_colors(n: int) -> list[str]:
     return [f"C{j % 10}" for j in range(n)]
 
 
+# Up to this many joints a torque panel is drawn in N·m; beyond, each joint's torque as a
+# fraction of its limit (τ_j/ū_j, ±1 at the limits), whatever the joints' sizes.
+TORQUE_SI_MAX_JOINTS = 3
+# Up to this many parameters Θ̂ is drawn entry by entry with a legend; beyond, as Θ̂_k/Θ_k on
+# one axis, coloured by k.
+THETA_LEGEND_MAX = 8
+
+
+def _legend_columns(count: int) -> int:
+    return min(count, 4)
+
+
 def _plot_torques_all(
-    ax: Axes, t: np.ndarray, tau: np.ndarray, ref: np.ndarray, u_max: Sequence[float], what: str
+    ax: Axes,
+    t: np.ndarray,
+    tau: np.ndarray,
+    ref: np.ndarray,
+    u_max: Sequence[float],
+    what: str,
+    *,
+    legend: bool = True,
 ) -> None:
-    colors = _joint_colors(tau.shape[1])
-    for j in range(tau.shape[1]):
-        ax.plot(t, tau[:, j], color=colors[j], lw=1.0, label=f"joint {j + 1}")
-    _limit_lines(ax, u_max, colors if len(set(u_max)) > 1 else None)
-    _set_torque_ylim(ax, tau, ref, u_max, what)
-    ax.set_ylabel("torque [N·m]")
+    n = tau.shape[1]
+    colors = _joint_colors(n)
+    finite = all(math.isfinite(u) and u > 0 for u in u_max)
+    if n > TORQUE_SI_MAX_JOINTS and finite:
+        scale = np.asarray(u_max, dtype=float)
+        for j in range(n):
+            ax.plot(t, tau[:, j] / scale[j], color=colors[j], lw=1.0, label=f"joint {j + 1}")
+        ax.axhline(1.0, label="±ū (the limits)", **LIMIT_STYLE)
+        ax.axhline(-1.0, **LIMIT_STYLE)
+        _set_torque_ylim(ax, tau / scale, ref / scale, [1.0] * n, None)
+        ax.set_ylabel(r"$\tau_j/\bar u_j$ (fraction of the limit)")
+    else:
+        for j in range(n):
+            ax.plot(t, tau[:, j], color=colors[j], lw=1.0, label=f"joint {j + 1}")
+        _limit_lines(ax, u_max, colors if len(set(u_max)) > 1 else None)
+        _set_torque_ylim(ax, tau, ref, u_max, what)
+        ax.set_ylabel("torque [N·m]")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right", ncols=2)
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        ax.legend(
+            handles, labels, fontsize=7, loc="upper right", ncols=_legend_columns(len(labels))
+        )
+
+
+def _axis_names(scenario: Scenario, p: int) -> list[str]:
+    """The task coordinates' names: the paper's (x, y) for a planar task, else the world's."""
+    if p <= 2:
+        return ["x", "y"][:p]
+    return ["xyz"[a] for a in scenario.robot.task_axes]
+
+
+def _plot_projection(ax: Axes, log: Log, i: int, j: int, names: list[str]) -> None:
+    """The path projected on the plane of task coordinates i and j."""
+    x, xd = np.asarray(log["x"]), np.asarray(log["x_d"])
+    ax.plot(xd[:, i], xd[:, j], label="desired $X^d$", **DESIRED_STYLE)
+    ax.plot(x[:, i], x[:, j], label="end effector $X$", **ACTUAL_STYLE)
+    ax.plot(x[0, i], x[0, j], "o", color="C0", ms=4, label="start")
+    ax.set_xlabel(f"{names[i]} [m]")
+    ax.set_ylabel(f"{names[j]} [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"path in the {names[i]}{names[j]} plane", fontsize=10)
+    ax.grid(True, alpha=0.3)
+
+
+def _plot_joint_positions(ax: Axes, log: Log, scenario: Scenario) -> None:
+    """Each joint's position across its range: 2(q − mid)/range, ±1 at the URDF's limits (q/π
+    for a joint without limits)."""
+    from satfault_drake.robot import RobotModel
+
+    t, q = np.asarray(log["t"]), np.asarray(log["q"])
+    _, lower, upper = RobotModel(scenario.robot).joint_limits()
+    colors = _joint_colors(q.shape[1])
+    passed = []
+    for j in range(q.shape[1]):
+        lo, hi = float(lower[j]), float(upper[j])
+        if math.isfinite(lo) and math.isfinite(hi) and hi > lo:
+            y = 2.0 * (q[:, j] - 0.5 * (lo + hi)) / (hi - lo)
+            if np.any(np.abs(y) > 1.0):
+                passed.append(j + 1)
+        else:
+            y = q[:, j] / math.pi
+        ax.plot(t, y, color=colors[j], lw=1.0, label=f"$q_{{{j + 1}}}$")
+    ax.axhline(1.0, label="limits", **LIMIT_STYLE)
+    ax.axhline(-1.0, **LIMIT_STYLE)
+    ax.set_title("joint positions across their ranges")
+    ax.set_ylabel("2(q − mid)/range")
+    ax.set_xlabel("t [s]")
+    ax.grid(True, alpha=0.3)
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, fontsize=7, loc="lower right", ncols=_legend_columns(len(labels)))
+    if passed:
+        _note(ax, f"limit passed by joint(s) {', '.join(map(str, passed))}", "upper left")
+
+
+def _plot_theta(ax: Axes, t: np.ndarray, theta_hat: np.ndarray, theta_true: np.ndarray) -> None:
+    """Θ̂ against Θ: entry by entry up to THETA_LEGEND_MAX parameters, else Θ̂_k/Θ_k."""
+    w = theta_hat.shape[1]
+    if w <= THETA_LEGEND_MAX:
+        for k in range(w):
+            c = f"C{k % 10}"
+            ax.plot(t, theta_hat[:, k], color=c, lw=1.2, label=f"$\\hat\\Theta_{{{k + 1}}}$")
+            if k < len(theta_true):
+                ax.axhline(theta_true[k], color=c, lw=1.0, ls="--")
+        handles, labels = ax.get_legend_handles_labels()
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0))
+        labels.append("true Θ (dashed) = " + _fmt_vec([float(f"{v:.4g}") for v in theta_true]))
+        ax.legend(handles, labels, fontsize=7, loc="upper right", ncols=_legend_columns(w))
+        ax.set_ylabel(r"$\hat\Theta$ (SI units)")
+        return
+    from matplotlib import colormaps
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    top = float(np.max(np.abs(theta_true))) if len(theta_true) else 0.0
+    kept = [k for k in range(min(w, len(theta_true))) if abs(theta_true[k]) > 1e-6 * top]
+    cmap = colormaps["viridis"]
+    for k in kept:
+        ax.plot(t, theta_hat[:, k] / theta_true[k], color=cmap(k / max(w - 1, 1)), lw=0.9)
+    ax.axhline(1.0, color="k", lw=1.0, ls="--", label="true Θ (= 1)")
+    if kept:
+        ratios = theta_hat[:, kept] / np.asarray(theta_true)[kept]
+        finite = ratios[np.isfinite(ratios)]
+        if finite.size:
+            lo, hi = np.percentile(finite, [1, 99])
+            pad = 0.1 * max(hi - lo, 0.1)
+            ax.set_ylim(min(lo, 0.9) - pad, max(hi, 1.1) + pad)
+    ax.legend(fontsize=7, loc="upper right")
+    bar = ax.figure.colorbar(
+        ScalarMappable(Normalize(1, w), cmap), ax=ax, pad=0.01, fraction=0.04, aspect=15
+    )
+    bar.set_label("parameter k", fontsize=8)
+    ax.set_ylabel(r"$\hat\Theta_k/\Theta_k$")
+    left = w - len(kept)
+    note = f"w = {w} parameters, each over its true value"
+    if left:
+        note += f"\n({left} with Θ_k ≈ 0 not drawn)"
+    _note(ax, note, "lower right")
 
 
 def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Figure:
-    """Every signal of one run on one page: tracking, torques and limits, ξ, δ̂, Θ̂, V, ‖e‖.
+    """Every signal of one run on one page: tracking, torques and limits, ξ, δ̂, Θ̂, V, ‖e‖,
+    and the joints against their limits (when the log has q).
 
-    δ̂ is drawn against the true δ of ``scenario.actuator`` (zero before the fault's onset), Θ̂
-    against the true Θ of the scenario's robot.
+    A 3-D task is drawn as its path's three projections and its three coordinates; above
+    TORQUE_SI_MAX_JOINTS joints the torques as fractions of their limits; above
+    THETA_LEGEND_MAX parameters Θ̂ as Θ̂_k/Θ_k on one axis. δ̂ is drawn against the true δ of
+    ``scenario.actuator`` (zero before the fault's onset), Θ̂ against the true Θ of the
+    scenario's robot.
     """
     from satfault_drake.robot import RobotModel
 
     t = np.asarray(log["t"])
     law = scenario.controller.law
-    fig = _new_figure(16.0, 12.0)
-    ax = fig.subplot_mosaic(
-        [
-            ["path", "x", "e"],
-            ["path", "y", "V"],
+    p = np.asarray(log["x"]).shape[1]
+    names = _axis_names(scenario, p)
+    joints = "q" in log
+    if p >= 3:
+        fig = _new_figure(17.0, 17.0)
+        layout = [
+            ["p01", "c0", "e"],
+            ["p02", "c1", "V"],
+            ["p12", "c2", "q" if joints else "V"],
             ["applied", "cmd", "xi"],
             ["delta", "theta", "theta"],
-        ],
-        width_ratios=[1.0, 1.2, 1.2],
-    )
-    _plot_path(ax["path"], log)
-    _plot_coordinate(ax["x"], log, 0, "x")
-    _plot_coordinate(ax["y"], log, 1, "y")
-    ax["x"].set_title("task coordinates")
-    ax["y"].set_xlabel("t [s]")
+        ]
+    else:
+        fig = _new_figure(16.0, 13.0)
+        task = ["path", "c1"] if p == 2 else ["c0", "c0"]
+        layout = [
+            [task[0], "c0", "e"],
+            [task[0], task[1], "V"],
+            ["applied", "cmd", "xi"],
+            ["delta", "theta", "q" if joints else "theta"],
+        ]
+    ax = fig.subplot_mosaic(layout, width_ratios=[1.0, 1.2, 1.2])
+    if p == 2:
+        _plot_path(ax["path"], log)
+    elif p >= 3:
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            _plot_projection(ax[f"p{i}{j}"], log, i, j, names)
+        ax["p01"].legend(fontsize=7, loc="best")
+    for k in range(min(p, 3)):
+        _plot_coordinate(ax[f"c{k}"], log, k, names[k], legend=k == 0)
+    ax["c0"].set_title("task coordinates")
+    ax[f"c{min(p, 3) - 1}"].set_xlabel("t [s]")
 
     e = _error_norm(log)
     ax["e"].semilogy(t, np.where(e > 0, e, np.nan), color="C0", lw=1.2)
@@ -520,17 +670,21 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     ax["V"].set_xlabel("t [s]")
     ax["V"].grid(True, which="both", alpha=0.3)
 
+    if joints:
+        _plot_joint_positions(ax["q"], log, scenario)
+
     u_max = list(scenario.actuator.u_max)
     cmd, applied = np.asarray(log["tau_cmd"]), np.asarray(log["tau_applied"])
+    n = cmd.shape[1]
     _plot_torques_all(ax["applied"], t, applied, applied, u_max, r"$\tau$")
     ax["applied"].set_title(r"applied torque sat$((1 - \delta) \odot \tau^p)$")
-    _plot_torques_all(ax["cmd"], t, cmd, applied, u_max, r"$\tau^p$")
+    _plot_torques_all(ax["cmd"], t, cmd, applied, u_max, r"$\tau^p$", legend=n <= 4)
     ax["cmd"].set_title(r"commanded torque $\tau^p$")
 
     xi = np.asarray(log["xi"])
     colors = _joint_colors(xi.shape[1])
     for j in range(xi.shape[1]):
-        ax["xi"].plot(t, xi[:, j], color=colors[j], lw=1.0, label=f"$\\xi_{j + 1}$")
+        ax["xi"].plot(t, xi[:, j], color=colors[j], lw=1.0, label=f"$\\xi_{{{j + 1}}}$")
     eq = {
         "aux": " of the auxiliary filter (5)",
         "proposed": " of the bumpless-transfer filter (15)",
@@ -538,7 +692,7 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     ax["xi"].set_title(f"filter state $\\xi${eq}")
     ax["xi"].set_ylabel(r"$\xi$ [N·m·s]")
     ax["xi"].grid(True, alpha=0.3)
-    ax["xi"].legend(fontsize=7, loc="upper right")
+    ax["xi"].legend(fontsize=7, loc="upper right", ncols=_legend_columns(xi.shape[1]))
     if law == "ideal":
         _note(ax["xi"], "law (2) has no ξ (logged as 0)", "upper left")
     elif law == "aux" and not np.any(xi):
@@ -549,14 +703,17 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     for j in range(delta_hat.shape[1]):
         true = np.where(t >= onset, scenario.actuator.delta[j], 0.0)
         ax["delta"].plot(
-            t, delta_hat[:, j], color=colors[j], lw=1.2, label=f"$\\hat\\delta_{j + 1}$"
+            t, delta_hat[:, j], color=colors[j], lw=1.2, label=f"$\\hat\\delta_{{{j + 1}}}$"
         )
-        ax["delta"].plot(t, true, color=colors[j], lw=1.0, ls="--", label=f"true $\\delta_{j + 1}$")
+        ax["delta"].plot(t, true, color=colors[j], lw=1.0, ls="--")
+    handles, labels = ax["delta"].get_legend_handles_labels()
+    handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0))
+    labels.append("true δ (dashed)")
     ax["delta"].set_title(r"fault estimate $\hat\delta$ (18) against the true $\delta$")
     ax["delta"].set_ylabel("loss of effectiveness [–]")
     ax["delta"].set_xlabel("t [s]")
     ax["delta"].grid(True, alpha=0.3)
-    ax["delta"].legend(fontsize=7, loc="best", ncols=2)
+    ax["delta"].legend(handles, labels, fontsize=7, loc="best", ncols=_legend_columns(len(labels)))
     if law != "proposed":
         _note(
             ax["delta"],
@@ -566,21 +723,9 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
 
     theta_hat = np.asarray(log["theta_hat"])
     theta_true = RobotModel(scenario.robot).theta_true
-    w = theta_hat.shape[1]
-    for k in range(w):
-        c = f"C{k % 10}"
-        ax["theta"].plot(t, theta_hat[:, k], color=c, lw=1.2, label=f"$\\hat\\Theta_{k + 1}$")
-        if k < len(theta_true):
-            ax["theta"].axhline(theta_true[k], color=c, lw=1.0, ls="--")
-    handles, labels = ax["theta"].get_legend_handles_labels()
-    handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0))
-    labels.append("true $\\Theta$ (dashed) =\n" + _fmt_vec([float(f"{v:.4g}") for v in theta_true]))
-    ax["theta"].legend(
-        handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
-    )
+    _plot_theta(ax["theta"], t, theta_hat, theta_true)
     eq = "(19)" if law == "proposed" else "(2)"
     ax["theta"].set_title(f"parameter estimate $\\hat\\Theta$ {eq} against the true $\\Theta$")
-    ax["theta"].set_ylabel(r"$\hat\Theta$ (SI units)")
     ax["theta"].set_xlabel("t [s]")
     ax["theta"].grid(True, alpha=0.3)
 

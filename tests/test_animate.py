@@ -275,3 +275,23 @@ print(len(pages[0]) > 100_000)
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "True"
+
+
+def test_the_camera_frames_every_body_of_a_7_joint_arm_its_base_included():
+    # Independently of _camera's formula: the angle from the camera's axis to each body's
+    # origin stays within half the vertical field of view.
+    from satfault_drake.animate import CAMERA_FOV, _camera, _view_direction, body_points
+    from satfault_drake.robot import RobotModel
+    from satfault_drake.scenario import load_scenario
+
+    scenario = load_scenario("iiwa14_proposed_sat_fault")
+    robot = RobotModel(scenario.robot)
+    q = np.array([scenario.initial.q, np.zeros(robot.n)])
+    points = body_points(robot.plant, robot.plant.CreateDefaultContext(), q)
+    assert points.shape[1] >= 2 * (robot.n + 1)  # every link at both configurations
+    assert np.any(np.linalg.norm(points, axis=0) < 1e-9)  # the base, at the world's origin
+    camera, target = _camera(points, _view_direction(scenario.robot.task_axes))
+    axis = (target - camera) / np.linalg.norm(target - camera)
+    rays = points - camera[:, None]
+    angles = np.degrees(np.arccos(axis @ rays / np.linalg.norm(rays, axis=0)))
+    assert angles.max() < 0.8 * CAMERA_FOV / 2

@@ -235,3 +235,58 @@ def test_a_package_uri_is_resolved_through_package_path(cli, tmp_path):
     r, out = _init(cli, tmp_path, "--urdf", uri, "--ee", "tool", "--package-path", str(share))
     assert r.returncode == 0, r.stderr
     assert load_scenario(out).robot.urdf == str(urdf.resolve())
+
+
+def _fake_run(scenario, seconds: float = 2.0) -> dict:  # noqa: ANN001
+    """A log of the scenario's sizes (no simulation): what the figures are drawn from."""
+    robot = RobotModel(scenario.robot)
+    t = np.arange(0.0, seconds, 0.01)
+    n, p, w = robot.n, robot.p, robot.w
+    rng = np.random.default_rng(3)
+    wave = np.sin(np.outer(t, np.arange(1, n + 1)))
+    x_d = desired(0.0, *trajectory_arrays(scenario.trajectory))[0] + 0.05 * np.sin(t)[:, None]
+    return {
+        "t": t,
+        "q": np.asarray(scenario.initial.q) + 0.2 * wave,
+        "v": wave,
+        "x": x_d + 1e-3 * np.cos(t)[:, None],
+        "x_d": x_d,
+        "e": 1e-3 * np.cos(t)[:, None] * np.ones(p),
+        "s": wave,
+        "tau_cmd": 50 * wave * np.asarray(scenario.actuator.u_max) / 100,
+        "tau_applied": 40 * wave * np.asarray(scenario.actuator.u_max) / 100,
+        "xi": 0.1 * wave,
+        "theta_hat": robot.theta_true * (1 + 0.2 * rng.normal(size=(t.size, w)).cumsum(0) / 50),
+        "delta_hat": 0.1 * (1 + wave),
+        "V": np.exp(-t),
+    }
+
+
+def test_the_quick_look_lays_out_a_7_joint_run_without_a_warning(tmp_path):
+    import warnings
+
+    from satfault_drake.plotting import fig_quick_look, save_figure
+
+    scenario = load_scenario("iiwa14_proposed_sat_fault")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # constrained_layout's "axes sizes collapsed" among them
+        fig = fig_quick_look(_fake_run(scenario), scenario)
+        save_figure(fig, tmp_path / "q.png")
+    titles = [a.get_title() for a in fig.axes]
+    for plane in ("xy", "xz", "yz"):  # the 3-D task as its three projections
+        assert f"path in the {plane} plane" in titles
+    theta = next(a for a in fig.axes if "parameter estimate" in a.get_title())
+    assert len(theta.get_legend().get_texts()) <= 2  # not 29 entries
+    assert any("w = 29 parameters" in text.get_text() for text in theta.texts)
+    renderer = fig.canvas.get_renderer()
+    panels = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    assert len(panels) == 14  # 3 projections, 3 coordinates, e, V, q, 2 torques, ξ, δ̂, Θ̂
+    boxes = [a.get_tightbbox(renderer) for a in panels]
+    for a in panels:
+        assert a.get_position().width > 0.05 and a.get_position().height > 0.03
+    # no two panels' drawn extents (titles, labels, legends) overlap
+    for i, b in enumerate(boxes):
+        for c in boxes[i + 1 :]:
+            overlap_w = min(b.x1, c.x1) - max(b.x0, c.x0)
+            overlap_h = min(b.y1, c.y1) - max(b.y0, c.y0)
+            assert overlap_w <= 1 or overlap_h <= 1
