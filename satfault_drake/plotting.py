@@ -34,6 +34,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from satfault_drake.files import BadInput, write_atomic
 
@@ -457,8 +458,11 @@ def _joint_colors(n: int) -> list[str]:
 # fraction of its limit (τ_j/ū_j, ±1 at the limits), whatever the joints' sizes.
 TORQUE_SI_MAX_JOINTS = 3
 # Up to this many parameters Θ̂ is drawn entry by entry with a legend; beyond, as Θ̂_k/Θ_k on
-# one axis, coloured by k.
+# heat strip.
 THETA_LEGEND_MAX = 8
+# There, a heat strip of each estimate's relative error (Θ̂_k − Θ_k)/|Θ_k|, a Θ_k below this
+# fraction of the largest |Θ_k| taken as that fraction (a ratio to zero says nothing).
+THETA_FLOOR = 1e-3
 
 
 def _legend_columns(count: int) -> int:
@@ -551,7 +555,8 @@ def _plot_joint_positions(ax: Axes, log: Log, scenario: Scenario) -> None:
 
 
 def _plot_theta(ax: Axes, t: np.ndarray, theta_hat: np.ndarray, theta_true: np.ndarray) -> None:
-    """Θ̂ against Θ: entry by entry up to THETA_LEGEND_MAX parameters, else Θ̂_k/Θ_k."""
+    """Θ̂ against Θ: entry by entry up to THETA_LEGEND_MAX parameters, else a heat strip of
+    (Θ̂_k − Θ_k)/|Θ_k| over t and k."""
     w = theta_hat.shape[1]
     if w <= THETA_LEGEND_MAX:
         for k in range(w):
@@ -565,34 +570,32 @@ def _plot_theta(ax: Axes, t: np.ndarray, theta_hat: np.ndarray, theta_true: np.n
         ax.legend(handles, labels, fontsize=7, loc="upper right", ncols=_legend_columns(w))
         ax.set_ylabel(r"$\hat\Theta$ (SI units)")
         return
-    from matplotlib import colormaps
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
-
-    top = float(np.max(np.abs(theta_true))) if len(theta_true) else 0.0
-    kept = [k for k in range(min(w, len(theta_true))) if abs(theta_true[k]) > 1e-6 * top]
-    cmap = colormaps["viridis"]
-    for k in kept:
-        ax.plot(t, theta_hat[:, k] / theta_true[k], color=cmap(k / max(w - 1, 1)), lw=0.9)
-    ax.axhline(1.0, color="k", lw=1.0, ls="--", label="true Θ (= 1)")
-    if kept:
-        ratios = theta_hat[:, kept] / np.asarray(theta_true)[kept]
-        finite = ratios[np.isfinite(ratios)]
-        if finite.size:
-            lo, hi = np.percentile(finite, [1, 99])
-            pad = 0.1 * max(hi - lo, 0.1)
-            ax.set_ylim(min(lo, 0.9) - pad, max(hi, 1.1) + pad)
-    ax.legend(fontsize=7, loc="upper right")
-    bar = ax.figure.colorbar(
-        ScalarMappable(Normalize(1, w), cmap), ax=ax, pad=0.01, fraction=0.04, aspect=15
+    top = float(np.max(np.abs(theta_true))) if len(theta_true) else 1.0
+    scale = np.maximum(np.abs(np.asarray(theta_true, dtype=float)), THETA_FLOOR * top)
+    error = (theta_hat[:, : len(scale)] - np.asarray(theta_true)) / scale
+    if t.size:
+        span = (float(t[0]), float(t[-1]) if t[-1] > t[0] else float(t[0]) + 1e-3)
+        image = ax.imshow(
+            np.clip(error.T, -1.0, 1.0),
+            aspect="auto",
+            interpolation="nearest",
+            cmap="RdBu_r",
+            vmin=-1.0,
+            vmax=1.0,
+            extent=(span[0], span[1], len(scale) + 0.5, 0.5),
+        )
+        bar = ax.figure.colorbar(image, ax=ax, pad=0.01, fraction=0.04, aspect=15)
+        bar.set_label(r"$(\hat\Theta_k - \Theta_k)/|\Theta_k|$", fontsize=8)
+    ax.set_ylabel("parameter k")
+    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    final = np.abs(error[-1]) if error.size else np.zeros(0)
+    _note(
+        ax,
+        f"w = {w} parameters, each's error over its size (white: the true Θ; the colour "
+        f"saturates at ±100 %)\nfinal: {int(np.sum(final <= 0.05))} within 5 %, median "
+        f"{float(np.median(final)) if final.size else 0:.0%}",
+        "lower right",
     )
-    bar.set_label("parameter k", fontsize=8)
-    ax.set_ylabel(r"$\hat\Theta_k/\Theta_k$")
-    left = w - len(kept)
-    note = f"w = {w} parameters, each over its true value"
-    if left:
-        note += f"\n({left} with Θ_k ≈ 0 not drawn)"
-    _note(ax, note, "lower right")
 
 
 def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Figure:
@@ -601,9 +604,9 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
 
     A 3-D task is drawn as its path's three projections and its three coordinates; above
     TORQUE_SI_MAX_JOINTS joints the torques as fractions of their limits; above
-    THETA_LEGEND_MAX parameters Θ̂ as Θ̂_k/Θ_k on one axis. δ̂ is drawn against the true δ of
-    ``scenario.actuator`` (zero before the fault's onset), Θ̂ against the true Θ of the
-    scenario's robot.
+    THETA_LEGEND_MAX parameters Θ̂ as a heat strip of its relative errors. δ̂ is drawn
+    against the true δ of ``scenario.actuator`` (zero before the fault's onset), Θ̂ against
+    the true Θ of the scenario's robot.
     """
     from satfault_drake.robot import RobotModel
 
@@ -727,7 +730,8 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     eq = "(19)" if law == "proposed" else "(2)"
     ax["theta"].set_title(f"parameter estimate $\\hat\\Theta$ {eq} against the true $\\Theta$")
     ax["theta"].set_xlabel("t [s]")
-    ax["theta"].grid(True, alpha=0.3)
+    if not ax["theta"].images:  # (no grid over the heat strip)
+        ax["theta"].grid(True, alpha=0.3)
 
     for name in ("applied", "cmd", "xi"):
         ax[name].set_xlabel("t [s]")

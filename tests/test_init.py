@@ -276,8 +276,10 @@ def test_the_quick_look_lays_out_a_7_joint_run_without_a_warning(tmp_path):
     for plane in ("xy", "xz", "yz"):  # the 3-D task as its three projections
         assert f"path in the {plane} plane" in titles
     theta = next(a for a in fig.axes if "parameter estimate" in a.get_title())
-    assert len(theta.get_legend().get_texts()) <= 2  # not 29 entries
+    assert theta.get_legend() is None  # not 29 entries: a heat strip, one row each
     assert any("w = 29 parameters" in text.get_text() for text in theta.texts)
+    (strip,) = theta.images
+    assert strip.get_array().shape == (29, 200) and np.abs(strip.get_array()).max() <= 1.0
     renderer = fig.canvas.get_renderer()
     panels = [a for a in fig.axes if a.get_label() != "<colorbar>"]
     assert len(panels) == 14  # 3 projections, 3 coordinates, e, V, q, 2 torques, ξ, δ̂, Θ̂
