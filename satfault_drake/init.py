@@ -32,6 +32,7 @@ import json
 import math
 import os
 import textwrap
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -104,7 +105,7 @@ class InitRequest:
     theta_fraction: float = THETA_FRACTION
 
 
-def resolve_urdf(urdf: str, package_paths: list[str] = ()) -> str:  # type: ignore[assignment]
+def resolve_urdf(urdf: str, package_paths: Sequence[str] = ()) -> str:
     """The URDF entry a scenario gets for ``--urdf``: this package's models as their
     ``package://satfault_drake/`` URL, any other file as its absolute path.
 
@@ -138,7 +139,7 @@ def resolve_urdf(urdf: str, package_paths: list[str] = ()) -> str:  # type: igno
     return str(path.resolve())
 
 
-def _package_folders(name: str, package_paths: list[str]) -> list[Path]:
+def _package_folders(name: str, package_paths: Sequence[str]) -> list[Path]:
     from satfault_drake.robot import upstream_packages
 
     out = []
@@ -468,7 +469,7 @@ def _comment(text: str, indent: str = "") -> list[str]:
     return out
 
 
-def _section(name: str | None, entries: list[tuple[str, object, str]], indent: str = "") -> str:
+def _section(name: str | None, entries: Sequence[tuple[str, object, str]], indent: str = "") -> str:
     """``name:`` and its ``key: value`` lines, each after its comment lines."""
     lines = [f"{indent}{name}:"] if name else []
     inner = indent + ("  " if name else "")
