@@ -457,6 +457,12 @@ def add_robot(plant: MultibodyPlant, config: RobotConfig) -> None:
             f"robot.urdf: {config.urdf!r} does not load ({str(e).splitlines()[0]})"
         ) from None
     joints = [plant.get_joint(i) for i in plant.GetJointIndices()]
+    if plant.time_step() > 0 and not config.enforce_joint_limits:
+        # A discrete plant holds the joints within their URDF limits: only when asked.
+        for joint in joints:
+            if joint.num_positions() > 0:
+                size = joint.num_positions()
+                joint.set_position_limits(np.full(size, -np.inf), np.full(size, np.inf))
     if config.base_link:
         if not any(plant.HasBodyNamed(config.base_link, m) for m in models):
             raise ScenarioError(

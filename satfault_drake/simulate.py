@@ -132,7 +132,11 @@ def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
 
 
 def joint_limit_report(
-    log: dict[str, np.ndarray], names: list[str], lower: np.ndarray, upper: np.ndarray
+    log: dict[str, np.ndarray],
+    names: list[str],
+    lower: np.ndarray,
+    upper: np.ndarray,
+    enforced: bool = False,
 ) -> tuple[dict[str, dict[str, Any]], str | None]:
     """Each joint's excursion against its URDF limits, and one warning line if any was passed.
 
@@ -143,6 +147,8 @@ def joint_limit_report(
     Args:
         log: a run's log (``t`` and ``q``).
         names, lower, upper: each joint's name and limits (:meth:`RobotModel.joint_limits`).
+        enforced: whether the plant held the joints at their limits (the warning then says
+            which reached them).
 
     Returns:
         The report by joint name, and the warning (None when every joint stayed within).
@@ -174,6 +180,8 @@ def joint_limit_report(
             )
     if not passed:
         return report, None
+    if enforced:
+        return report, f"joint limits reached (enforced by the plant): {'; '.join(passed)}"
     return report, (
         f"joint limits passed (the URDF's, not enforced: robot.enforce_joint_limits): "
         f"{'; '.join(passed)}"
@@ -327,9 +335,9 @@ def run_simulation(
         log = collect_log(built, context)
         wall_s = time.perf_counter() - start  # the log's collection included (a readout's)
         run_metrics = metrics(log, duration)
-        limits, limit_warning = joint_limit_report(log, *built.robot.joint_limits())
-        if limit_warning is not None and scenario.robot.enforce_joint_limits:
-            limit_warning = limit_warning.replace("not enforced", "enforced, reached")
+        limits, limit_warning = joint_limit_report(
+            log, *built.robot.joint_limits(), enforced=scenario.robot.enforce_joint_limits
+        )
     summary = {
         "scenario": scenario.name,
         "law": scenario.controller.law,

@@ -23,7 +23,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from satfault_drake.robot import RobotModel, add_robot, prepare_urdf, upstream_packages
 from satfault_drake.scenario import RobotConfig, ScenarioError, load_scenario
-from satfault_drake.simulate import joint_limit_report
+from satfault_drake.simulate import joint_limit_report, run_simulation
 
 OBJ = "v 0 0 0\nv 0.02 0 0\nv 0 0.02 0\nv 0 0 0.02\nf 1 2 3\nf 1 3 4\nf 1 4 2\nf 2 4 3\n"
 
@@ -361,3 +361,40 @@ def test_a_run_reports_its_joints_against_their_limits_in_summary_json(tmp_path)
     assert len(warned) == 1 and "q2 (j2)" in warned[0] and "q1" not in warned[0]
     assert summary["joint_limit_warning"] == warned[0].removeprefix("satfault: warning: ")
     assert summary["robot_notes"].startswith("robot.urdf: ")
+
+
+def test_enforce_joint_limits_holds_a_falling_arm_at_its_limit_and_says_so(tmp_path):
+    # The actuators too weak to hold the arm (ū = 0.01 N·m): it falls from j2 = -1.9 rad
+    # towards its -2.0 rad limit. A discrete plant holds it there only when asked.
+    urdf = make_arm(tmp_path)
+    robot = RobotModel(_config(urdf))
+    q0 = [0.0, -1.9, -0.5]
+    center = ", ".join(repr(float(x)) for x in robot.ee_position(np.array(q0)))
+    theta = ", ".join(repr(float(x)) for x in robot.theta_true)
+    gamma = ", ".join("1e-9" for _ in robot.theta_true)
+
+    def run(enforce: bool) -> dict:
+        scenario = load_scenario(
+            data=f"robot: {{urdf: {urdf}, end_effector_frame: tool, task_axes: [0, 1, 2],"
+            " regressor: from_urdf, actuate: all_joints, plant_time_step: 0.001,"
+            f" enforce_joint_limits: {str(enforce).lower()}}}\n"
+            "backend: python\nduration: 0.4\ntime_model: {kind: sampled, period: 0.001}\n"
+            "limits: {max_jacobian_condition: 1.0e12}\n"
+            f"trajectory: {{center: [{center}], rate: [0, 0, 0], amplitude: [0, 0, 0],"
+            " frequency: [0, 0, 0], phase: [0, 0, 0]}\n"
+            "controller: {law: ideal, damping: 0.01, gains: {K_s: [2, 2, 1], K_J: [1, 1, 1],"
+            f" K_P: [1, 1, 1], K_xi: [3, 3, 3], lam: [5, 5, 5], Gamma: [{gamma}],"
+            " Gamma_delta: [1, 1, 1]}}\n"
+            "actuator: {u_max: [0.01, 0.01, 0.01], delta: [0, 0, 0]}\n"
+            f"initial: {{q: {q0}, v: [0, 0, 0], theta_hat: [{theta}], delta_hat: [0, 0, 0],"
+            " xi: [0, 0, 0]}\n"
+        )
+        return run_simulation(scenario).summary
+
+    free, held = run(False), run(True)
+    assert free["status"] == held["status"] == "completed"
+    assert free["joint_limits"]["j2"]["beyond"] > 0.05  # fell through its limit
+    assert "not enforced" in free["joint_limit_warning"]
+    assert held["joint_limits"]["j2"]["min_q"] > -2.0 - 1e-3  # held at it
+    assert held["joint_limits"]["j2"]["first_t"] is not None
+    assert held["joint_limit_warning"].startswith("joint limits reached (enforced by the plant)")
