@@ -419,7 +419,7 @@ def build_scenario(request: InitRequest) -> tuple[str, Scenario, Plan]:
     n = robot.n
     u_max, missing = _effort_limits(robot)
     scenario = Scenario(robot=config)
-    scenario.backend = "symbolic" if n <= 3 else "python"
+    scenario.backend = "python"
     scenario.controller.law = request.law
     scenario.actuator.u_max = [float(u) for u in u_max]
     scenario.actuator.delta = [DELTA] * n
@@ -675,9 +675,11 @@ def scenario_text(
         ),
         (
             "backend",
-            "symbolic" if n <= 3 else "python",
-            "symbolic: the blocks' equations in C++ (n <= 3, a symbolic regressor); python: "
-            "a larger arm's Newton-Euler regressor is numeric.",
+            "python",
+            "python: each block a Python system, built at once for any arm (a Newton-Euler "
+            "regressor of more than 3 joints runs on no other); symbolic, fused or compiled "
+            "run an arm of up to 3 joints faster once built, a build that grows with the "
+            "regressor.",
         ),
         ("duration", DURATION, "Simulated time [s], a little more than one period of the path."),
         (
