@@ -99,6 +99,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_device(args: argparse.Namespace) -> int:
+    """satfault device and satfault control: one of the two processes over LCM."""
+    from satfault_drake.device import CONTROL_FILES, DEVICE_FILES, run_control, run_device
+    from satfault_drake.device.link import check_two_process
+    from satfault_drake.scenario import load_scenario
+
+    role = args.command
+    scenario = load_scenario(args.scenario, overrides=parse_set(args.set))
+    check_two_process(scenario, args.lockstep)
+    out = Path(args.out) if args.out else _default_out_dir(f"{scenario.name}-{role}")
+    source = scenario_file(args.scenario)
+    allowed = DEVICE_FILES if role == "device" else CONTROL_FILES
+    check_output_folder(out, args.force, allowed=allowed, inputs=[source] if source else [])
+    run = run_device if role == "device" else run_control
+    with signals_as_interrupt():  # SIGTERM, SIGHUP: stopped like Ctrl-C, the log kept
+        result = run(scenario, lockstep=args.lockstep, lcm_url=args.lcm)
+    folder, status = (result.folder, result.status) if role == "device" else result
+    folder.write(out)
+    s = folder.summary
+    if status != "completed":
+        print(
+            f"satfault: {role} {status} at t = {s['t_end']:.4g} s: {s['reason']} (kept in {out})",
+            file=sys.stderr,
+        )
+        return EXIT_STOPPED
+    print(out if args.quiet else f"{scenario.name} ({role}): completed, t_end = "
+          f"{s['t_end']:g} s, wall {s['wall_s']:.2f} s -> {out}")  # fmt: skip
+    return EXIT_OK
+
+
 # --------------------------------------------------------------------------------------------
 # Shared helpers of the tool commands.
 
@@ -557,6 +587,56 @@ def make_parser() -> argparse.ArgumentParser:
         help="no progress bar; print only the run folder instead of the result line",
     )
     run.set_defaults(func=cmd_run)
+
+    for role, what in (
+        ("device", "the device process: the scenario's arm over LCM, in real time"),
+        ("control", "the controller process: the scenario's law over LCM, at the servo rate"),
+    ):
+        two = _subparser(
+            sub,
+            role,
+            what,
+            "One of the two processes of a scenario's closed loop over LCM (the contract: "
+            "satfault_drake/device/messages.py): `satfault device` holds the arm (plant, "
+            "actuator, sensing, friction), publishes its status every servo period and applies "
+            "the last command; `satfault control` runs the law's blocks on the statuses and "
+            "publishes the commands. Start both with the same scenario and --lcm URL. Exit "
+            "status: 0 completed, 2 bad input, 3 stopped (lost, interrupted).",
+            "examples:\n"
+            "  satfault device fig3_proposed_sat_fault_1khz --out runs/dev --set duration=5 &\n"
+            "  satfault control fig3_proposed_sat_fault_1khz --out runs/ctl --set duration=5\n"
+            "  satfault device SCENARIO --lockstep --lcm 'udpm://239.255.76.67:7667?ttl=0'",
+        )
+        two.add_argument("scenario", help="a scenario file or a bundled scenario's name")
+        two.add_argument(
+            "--lcm",
+            metavar="URL",
+            help="the LCM URL of the scenario's device.bus (default: the scenario's, "
+            "udpm://239.255.76.67:7667?ttl=0 unless it says otherwise)",
+        )
+        two.add_argument(
+            "--lockstep",
+            action="store_true",
+            help="deterministic: the device waits for each status's command and applies it "
+            "over that period (both processes must be given it)",
+        )
+        two.add_argument(
+            "--out",
+            metavar="DIR",
+            help="output folder (default: a new timestamped folder under runs/); an existing "
+            "non-empty folder is refused unless --force",
+        )
+        two.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="FIELD=VALUE",
+            help="override a field by its dotted path (repeatable), e.g. "
+            "--set device.faults.drop_fraction=0.05",
+        )
+        two.add_argument("--force", action="store_true", help="replace a previous --out folder")
+        two.add_argument("--quiet", action="store_true", help="print only the run folder")
+        two.set_defaults(func=cmd_device)
 
     compare = _subparser(
         sub,

@@ -45,11 +45,18 @@ from typing import Any
 
 import numpy as np
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.framework import (
+    Diagram,
+    DiagramBuilder,
+    InputPort,
+    OutputPort,
+    TriggerType,
+)
 from pydrake.systems.primitives import (
     ConstantVectorSource,
     LogVectorOutput,
     MatrixGain,
+    PassThrough,
     VectorLogSink,
     ZeroOrderHold,
 )
@@ -123,6 +130,17 @@ DEVICE_APART = ("sensing", "joint_friction", "actuation")
 # controller's measured ones.
 TRUE_LOG_SOURCES = {"x": "task_error.x_true", "e": "task_error.e_true"}
 
+# The halves of the closed loop build_diagram builds besides the whole (HALVES[0]), as
+# manipulation's MakeHardwareStation(hardware=True) puts drivers where the plant was: the
+# `controller` half (the law's blocks and the monitor; the device's status enters as the
+# diagram's input ports `state` and `tau_applied`, the command leaves as its output `tau_cmd`)
+# and the `device` half (the plant, the actuator and the device's sensing and friction; the
+# command enters as the input port `tau_cmd`, the outputs are `state`, `measured_state` and
+# `tau_applied`). satfault_drake/device/ runs them as two processes over LCM.
+HALVES = ("both", "controller", "device")
+# The signals each half takes from the other: its exported input ports, by signal name.
+HALF_INPUTS = {"controller": ("state", "tau_applied"), "device": ("tau_cmd",)}
+
 # The signals of the log (README, "The log a run writes"), in the order they are written.
 LOG_SIGNALS = (
     "q", "v", "x", "x_d", "e", "s", "tau_cmd", "tau_applied", "xi", "theta_hat", "delta_hat", "V",
@@ -152,29 +170,60 @@ class BuiltDiagram:
     loop: CompiledSystem | None = None
 
 
-def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltDiagram:
-    """Builds the scenario's closed loop; first checks the scenario against the robot.
+def build_diagram(
+    scenario: Scenario, robot: RobotModel | None = None, *, half: str = "both"
+) -> BuiltDiagram:
+    """Builds the scenario's closed loop, or one of its :data:`HALVES`; first checks the
+    scenario against the robot.
 
-    Raises :class:`~satfault_drake.scenario.ScenarioError` when the scenario does not fit the
-    arm (:func:`satfault_drake.checks.check_against_robot`).
+    Args:
+        scenario: The scenario.
+        robot: Its robot model, if built already.
+        half: ``both`` (the simulated closed loop), ``controller`` or ``device`` (the halves
+            the two processes of satfault_drake/device/ run, from the same blocks and wiring;
+            see :data:`HALVES`). A half needs the ``sampled`` time model.
+
+    Returns:
+        The built diagram. The controller half's loggers log on a forced publish (its process
+        forces one at each logged status); the device half has none, and no plant is in the
+        controller half (``plant`` is then None).
+
+    Raises:
+        ScenarioError: When the scenario does not fit the arm
+            (:func:`satfault_drake.checks.check_against_robot`).
+        ValueError: An unknown ``half``, or a half of a continuous-time scenario.
     """
     start = time.perf_counter()
+    if half not in HALVES or (half != "both" and scenario.time_model.kind != "sampled"):
+        raise ValueError(f"half {half!r}: one of {HALVES}, a half in the sampled time model")
     if robot is None:
         robot = RobotModel(scenario.robot)
     check_against_robot(scenario, robot)
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.plant_time_step)
-    plant.set_name("plant")
-    if scenario.robot.plant_time_step > 0:  # a discrete plant: its step is a discrete update,
-        # computed with the blocks' at the same instant from the same state, and its outputs
-        # are its state's (not samples of the last step's)
-        plant.SetUseSampledOutputPorts(False)
-    add_robot(plant, scenario.robot)
-    plant.Finalize()
-    plant.SetDefaultPositions(np.asarray(scenario.initial.q, dtype=float))
+    plant: Any = None
+    if half != "controller":
+        plant, _ = AddMultibodyPlantSceneGraph(builder, time_step=scenario.robot.plant_time_step)
+        plant.set_name("plant")
+        if scenario.robot.plant_time_step > 0:  # a discrete plant: its step is a discrete
+            # update, computed with the blocks' at the same instant from the same state, and
+            # its outputs are its state's (not samples of the last step's)
+            plant.SetUseSampledOutputPorts(False)
+        add_robot(plant, scenario.robot)
+        plant.Finalize()
+        plant.SetDefaultPositions(np.asarray(scenario.initial.q, dtype=float))
     law = LAWS[scenario.controller.law]
     period = sample_period(scenario.time_model)
     backend = scenario.backend
+    if half == "device":  # the device's blocks are symbolic ones (the fused backends fuse
+        # the controller's), or Python ones
+        backend = "python" if backend == "python" else "symbolic"
+    # the signals from the other half: each a pass-through, its input the diagram's
+    station: dict[str, OutputPort] = {}
+    for name in HALF_INPUTS.get(half, ()):
+        through = builder.AddSystem(PassThrough(2 * robot.n if name == "state" else robot.n))
+        through.set_name(f"{name}_in")
+        builder.ExportInput(through.get_input_port(), name)
+        station[name] = through.get_output_port()
 
     def declare(module: ModuleType) -> Block:
         wanted = inspect.signature(module.declare).parameters
@@ -190,12 +239,19 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         systems[block.name] = blocks[block.name] = owners[block.name] = system
 
     device = [m for key, ms in DEVICE.items() if getattr(scenario, key) is not None for m in ms]
-    declared = [declare(module) for module in (*law.blocks, *device)]
+    modules = (*law.blocks, *device)
+    if half == "controller":  # the actuator and the device's effects are the device's
+        modules = tuple(m for m in law.blocks if m is not actuator)
+    elif half == "device":  # (the log's true x and e are the controller's to log; the
+        # command's delay is the two processes' own)
+        modules = (actuator, *(m for m in device if m not in (task_error, actuation)))
+    declared = [declare(module) for module in modules]
     monitor = declare(MONITOR)
+    observed = (monitor,) if half != "device" else ()
     # Whether the diagram has continuous state (a continuous plant or a continuous block's):
     # without any, the symbolic systems need no constant state and nothing is integrated.
-    continuous = scenario.robot.plant_time_step == 0 or any(
-        isinstance(b.state, State) and b.state.period is None for b in (*declared, monitor)
+    continuous = (plant is not None and scenario.robot.plant_time_step == 0) or any(
+        isinstance(b.state, State) and b.state.period is None for b in (*declared, *observed)
     )
     readout = jacobian = loop = None
     if backend in FUSED_BACKENDS:  # one system for the controller and the monitor, wired by the
@@ -206,7 +262,8 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         apart = [b for b in declared if b.name in apart_names]
         fused = [*(b for b in declared if b not in apart), monitor]
         log_sources: dict[str, str] = {}
-        if scenario.sensing is not None:  # the controller's blocks read the measured state
+        if scenario.sensing is not None and half == "both":  # the controller's blocks read
+            # the measured state (in the controller half, `state` is the device's measured one)
             fused = [b if b.name in TRUE_STATE_READERS else _reading_measured(b) for b in fused]
             log_sources = TRUE_LOG_SOURCES
         # the readout: the log's signals (J apart, for the run guard)
@@ -229,6 +286,8 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         add(block)
 
     def signal(name: str) -> OutputPort | None:
+        if name in station:
+            return station[name]
         if name == "state":
             return plant.get_state_output_port()
         if name in law.sources and law.sources[name].split(".")[0] in systems:
@@ -240,10 +299,15 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         return found[0] if found else None
 
     feeds: dict[tuple[str, str], OutputPort] = {}
-    if period is not None:  # the sampled command reaches the actuator through a hold; a
-        # discrete plant stepping at the period is that hold itself (it reads its actuation at
-        # each step and keeps it over the step: a hold before it would delay the command by a
-        # period more)
+    if half == "controller":  # the command leaves for the device, which holds it
+        builder.ExportOutput(signal("tau_cmd"), "tau_cmd")
+    elif half == "device":  # the held command arrives
+        builder.ExportOutput(plant.get_state_output_port(), "state")
+        builder.ExportOutput(signal("tau_applied"), "tau_applied")
+    if period is not None and half == "both":  # the sampled command reaches the actuator
+        # through a hold; a discrete plant stepping at the period is that hold itself (it
+        # reads its actuation at each step and keeps it over the step: a hold before it would
+        # delay the command by a period more)
         held = signal("tau_cmd")
         if scenario.robot.plant_time_step != period:
             zoh = systems["zero_order_hold"] = builder.AddSystem(ZeroOrderHold(period, robot.n))
@@ -254,8 +318,9 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         if "actuation" in systems:  # the held command, delayed and quantized
             feeds["actuation", "tau_held"] = held
             feeds["actuator", "tau_cmd"] = systems["actuation"].GetOutputPort("tau_sent")
-    _connect_actuation(builder, plant, signal("tau_applied"))
-    if backend not in FUSED_BACKENDS:
+    if plant is not None:
+        _connect_actuation(builder, plant, signal("tau_applied"))
+    if backend not in FUSED_BACKENDS and half != "device":
         add(monitor)
     if "sensing" in systems:  # the controller's blocks see the measured state
         measured = systems["sensing"].GetOutputPort("measured_state")
@@ -275,6 +340,13 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
             systems["joint_friction"].GetOutputPort("friction_torque"),
             plant.get_applied_generalized_force_input_port(),
         )
+    if half == "device":  # the state the device reports: the encoders' or the plant's
+        measured = systems["sensing"] if "sensing" in systems else None
+        builder.ExportOutput(
+            measured.GetOutputPort("measured_state") if measured else signal("state"),
+            "measured_state",
+        )
+        return _built(builder, scenario, plant, robot, systems, owners, {}, start)
 
     # Loggers on a fixed publish period; laws without ξ or δ̂ log zeros there.
     logged = {}
@@ -295,10 +367,31 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
         if readout is not None and name != FUSED_INPUTS:
             if name == "state" or port is None or systems[FUSED_NAME].owns(port):
                 continue  # computed by the readout from the logged inputs (the state in them)
-        logger = LogVectorOutput(port, builder, scenario.log_period)
+        if half == "controller":  # a sample at each logged status, forced by its process
+            logger = LogVectorOutput(port, builder, {TriggerType.kForced}, 0.0)
+        else:
+            logger = LogVectorOutput(port, builder, scenario.log_period)
         logger.set_name(f"log_{name}")
         loggers[name] = logger
+    return _built(
+        builder, scenario, plant, robot, systems, owners, loggers, start, readout, jacobian, loop
+    )
 
+
+def _built(
+    builder: DiagramBuilder,
+    scenario: Scenario,
+    plant: Any,
+    robot: RobotModel,
+    systems: dict[str, object],
+    owners: dict[str, object],
+    loggers: dict[str, VectorLogSink],
+    start: float,
+    readout: Readout | None = None,
+    jacobian: Readout | None = None,
+    loop: CompiledSystem | None = None,
+) -> BuiltDiagram:
+    """The builder's diagram, built, with what build_diagram gathered."""
     diagram = builder.Build()
     diagram.set_name(scenario.name)
     return BuiltDiagram(

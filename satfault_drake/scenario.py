@@ -26,6 +26,7 @@ from typing import Any
 
 import yaml
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.lcm import DrakeLcmParams
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from satfault_drake.files import (
@@ -484,6 +485,92 @@ class ActuationConfig:
         )
 
 
+# LCM on this host only (loopback multicast, time-to-live 0): the two-process run's default.
+LOOPBACK_LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
+
+
+def _default_lcm_buses() -> dict[str, DrakeLcmParams]:
+    return {"default": DrakeLcmParams(lcm_url=LOOPBACK_LCM_URL)}
+
+
+@dc.dataclass
+class FaultInjectionConfig:
+    """Faults the device process injects into its messages (tests, robustness studies)."""
+
+    # Fraction of messages dropped, each direction (statuses not sent, commands discarded on
+    # arrival), in [0, 1).
+    drop_fraction: float = 0.0
+    # Delay added to every command before the device may use it [s].
+    delay: float = 0.0
+    # A further delay drawn uniformly from [0, jitter] for each command [s].
+    jitter: float = 0.0
+    # Seed of the drops and the jitter.
+    seed: int = 0
+
+    def check(self, path: str) -> None:
+        _require(
+            0 <= self.drop_fraction < 1,
+            f"{path}.drop_fraction",
+            self.drop_fraction,
+            "in [0, 1)",
+        )
+        for name in ("delay", "jitter"):
+            value = getattr(self, name)
+            _require(
+                math.isfinite(value) and 0 <= value <= 1, f"{path}.{name}", value, "in [0, 1] [s]"
+            )
+
+
+@dc.dataclass
+class DeviceConfig:
+    """The two processes of ``satfault device`` and ``satfault control``: their LCM bus
+    (Drake's LcmBuses config), channels and timeouts (satfault_drake/device/)."""
+
+    # Drake's LcmBuses config: bus name -> DrakeLcmParams (lcm_url, channel_suffix).
+    lcm_buses: dict[str, DrakeLcmParams] = dc.field(default_factory=_default_lcm_buses)
+    # The bus of lcm_buses both channels are on.
+    bus: str = "default"
+    # Channel of the device's status (drake lcmt_panda_status), one per servo period.
+    status_channel: str = "SATFAULT_STATUS"
+    # Channel of the controller's command (drake lcmt_panda_command, torques).
+    command_channel: str = "SATFAULT_COMMAND"
+    # The device applies zero torque while its last command was computed from a status more
+    # than this many servo periods old.
+    command_timeout_periods: int = 3
+    # The controller stops (`lost_device`) after this many servo periods with no new status.
+    status_timeout_periods: int = 20
+    # Wall time [s] the device waits for a first command, and the controller for a first
+    # status, before giving up.
+    start_timeout: float = 10.0
+    # --lockstep: wall time [s] either side waits for the other's message of a period.
+    lockstep_timeout: float = 2.0
+    faults: FaultInjectionConfig = dc.field(default_factory=FaultInjectionConfig)
+
+    def check(self, path: str = "device") -> None:
+        _require(
+            self.bus in self.lcm_buses,
+            f"{path}.bus",
+            self.bus,
+            f"a bus of {path}.lcm_buses ({', '.join(self.lcm_buses) or 'none given'})",
+        )
+        for name in ("status_channel", "command_channel"):
+            value = getattr(self, name)
+            _require(bool(re.fullmatch(r"[A-Za-z0-9_]{1,64}", value)), f"{path}.{name}", value,
+                     "1 to 64 letters, digits or _")  # fmt: skip
+        _require(self.status_channel != self.command_channel, f"{path}.command_channel",
+                 self.command_channel, "a channel other than status_channel")  # fmt: skip
+        for name in ("command_timeout_periods", "status_timeout_periods"):
+            value = getattr(self, name)
+            _require(1 <= value <= 10_000, f"{path}.{name}", value, "in [1, 10000]")
+        for name in ("start_timeout", "lockstep_timeout"):
+            value = getattr(self, name)
+            _require(
+                math.isfinite(value) and 0 < value <= 3600, f"{path}.{name}", value,
+                "in (0, 3600] [s]",
+            )  # fmt: skip
+        self.faults.check(f"{path}.faults")
+
+
 @dc.dataclass
 class LimitsConfig:
     """When a run is stopped before its duration: the state, the estimates, the wall clock.
@@ -579,6 +666,8 @@ class Scenario:
     sensing: SensingConfig | None = None
     friction: FrictionConfig | None = None
     actuation: ActuationConfig | None = None
+    # The two-process run (`satfault device`, `satfault control`) over LCM; absent: defaults.
+    device: DeviceConfig | None = None
     # How the blocks run: `symbolic`, each block's equation as a Drake SymbolicVectorSystem
     # evaluated in C++ (fast); `python`, each block a Python LeafSystem (readable, for
     # stepping through a block); `fused`, the controller's blocks composed into a few
@@ -653,7 +742,7 @@ class Scenario:
 
     def _check_device(self) -> None:
         """The device's sections: their own fields, and what they need of the others."""
-        for name in ("sensing", "friction", "actuation"):
+        for name in ("sensing", "friction", "actuation", "device"):
             section = getattr(self, name)
             if section is not None:
                 section.check(name)
