@@ -95,6 +95,7 @@ def run_control(
     wall0 = last_arrival
     load_before = machine_load()
     logged_k = -1
+    seen_k: int | None = None  # the newest status's period seen
 
     def send(utime: int, tau: np.ndarray) -> None:
         lcm.Publish(config.command_channel, command_message(utime, tau))
@@ -125,6 +126,10 @@ def run_control(
                     refused[got] += 1
                     continue
                 counts["statuses_received"] += 1
+                k = int(round(got.utime / period_us))
+                if seen_k is not None and k > seen_k:  # the periods between: lost
+                    counts["statuses_lost"] += k - seen_k - 1
+                seen_k = k if seen_k is None else max(seen_k, k)
                 if chosen is not None:
                     counts["statuses_skipped"] += 1
                 chosen = (arrival, got)
@@ -138,8 +143,6 @@ def run_control(
             if last is not None and got.utime == last.utime:
                 counts["statuses_repeated"] += 1  # (the device's handshake) answered again
             else:
-                if last is not None:
-                    counts["statuses_lost"] += max(0, k - int(round(last.utime / period_us)) - 1)
                 if k * T > root.get_time():  # the sample updates before t_k, on the inputs
                     simulator.AdvanceTo(k * T)  # they held (AdvanceTo(t) would update at t)
             state_port.FixValue(context, got.state)

@@ -4,7 +4,10 @@ It holds the device half of the scenario's diagram (``build_diagram(..., half="d
 the MultibodyPlant, the actuator's saturation and loss of effectiveness (3)-(4), the device's
 ``sensing`` and ``friction``), run by Drake's Simulator at a real-time rate of 1. At each servo
 tick t_k = k T it publishes the status (messages.py) and applies the last command it
-received; a command arriving within a period applies from its arrival. In ``--lockstep`` the
+received, from that tick on (as FRI and libfranka read a command at the next cycle: the
+real-time loop is the sampled-data one with the command one period late, the offline
+scenario with ``actuation.delay_periods: 1``, when the round trip is under a period). In
+``--lockstep`` the
 simulator runs as fast as it can: the device publishes the status of t_k, waits for the
 command computed from it, and applies that command over [t_k, t_{k+1}) — the zero-order hold
 of the sampled-data simulation.
@@ -58,8 +61,8 @@ DEVICE_FILES = ("log.npz", "messages.npz", "summary.json", "scenario.yaml")
 OUTCOMES = ("accepted", "dropped", *REFUSALS, "out_of_order")
 # The window of control_command_success_rate [periods].
 SUCCESS_WINDOW = 100
-# How long the real-time loop sleeps between polls while it waits for a command [s].
-POLL_S = 50e-6
+# The real-time run's last status is sent this many times more, a period apart.
+END_REPEATS = 10
 
 
 @dc.dataclass
@@ -151,6 +154,8 @@ def run_device(
     # per command arrival
     arrivals: dict[str, list[Any]] = {k: [] for k in ("wall", "t", "utime", "outcome")}
     counts = {k: 0 for k in ("statuses_sent", "statuses_dropped", "commands_over_u_max")}
+    # the drops of the run's statuses, not of the handshake's or the end's repeats
+    counts["statuses_dropped_running"] = 0
     refused = {k: 0 for k in REFUSALS}
     out_of_order = 0
     stale_events: list[dict[str, Any]] = []
@@ -235,6 +240,7 @@ def run_device(
         utime = utime_of(k * T)
         if config.faults.drop_fraction > 0 and rng.random() < config.faults.drop_fraction:
             counts["statuses_dropped"] += 1
+            counts["statuses_dropped_running"] += started and not ending
             return
         data = status_message(
             utime,
@@ -250,7 +256,7 @@ def run_device(
         lcm.Publish(config.status_channel, data)
         counts["statuses_sent"] += 1
 
-    started = False
+    started = ending = False
     clock0 = wall0
     try:
         # The handshake: the status of t_0 until a first command answers it.
@@ -291,18 +297,7 @@ def run_device(
             if k >= steps:
                 break
             t_next = (k + 1) * T
-            if lockstep:  # the command of the next status is awaited after its send
-                pass
-            else:  # a command arriving within the period applies from its arrival
-                while time.perf_counter() - clock0 < t_next - POLL_S:
-                    lcm.HandleSubscriptions(0)
-                    if take(time.perf_counter()):
-                        arrived = min(max(time.perf_counter() - clock0, root.get_time()), t_next)
-                        simulator.AdvanceTo(arrived)
-                        apply(arrived)
-                        tau_port.FixValue(context, held)
-                    time.sleep(POLL_S)
-            simulator.AdvanceTo(t_next)
+            simulator.AdvanceTo(t_next)  # (real time: paced; the bus pumped at each step)
             k += 1
             if lockstep and k <= steps:  # publish t_{k}, wait for its command
                 publish(k)
@@ -320,6 +315,13 @@ def run_device(
                         break
                 if status != "completed":
                     break
+        if status == "completed" and started and not lockstep:  # the last status, repeated
+            # (the controller stops on it; the bus may drop one)
+            ending = True
+            for _ in range(END_REPEATS):
+                lcm.HandleSubscriptions(max(1, int(T * 1e3)))
+                take(time.perf_counter())
+                publish(steps)
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by a signal"
     wall_s = time.perf_counter() - wall0

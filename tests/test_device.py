@@ -1,0 +1,388 @@
+"""The scenario's closed loop as two processes over LCM (satfault device, satfault control).
+
+Loopback only: each test's LCM URL is ``udpm://239.255.76.67:PORT?ttl=0`` with a port and
+channels of its own (no crosstalk between tests or workers). Every process a test starts is
+stopped by its PID within a time limit. The real-time tests hold the processes to correctness
+and counting, not to timing percentiles (those are `satfault bench`'s, on an idle machine).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.lcm import DrakeLcm
+
+from satfault_drake.device.messages import (
+    command_message,
+    read_command,
+    read_status,
+    status_message,
+)
+from satfault_drake.files import parse_set
+from satfault_drake.scenario import load_scenario
+from satfault_drake.simulate import run_simulation
+
+pytestmark = pytest.mark.xdist_group("device")  # one worker: the real-time runs take turns
+
+SCENARIO = "fig3_proposed_sat_fault_1khz"
+T = 1e-3
+# The longest a started process may take (startup, run, writing its folder) [s].
+PROCESS_LIMIT = 120.0
+
+
+def _port(index: int) -> int:
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
+    return 7760 + 20 * int(worker[2:] or 0) + index
+
+
+class Link:
+    """One test's bus: its URL, its channels, and the --set options that name them."""
+
+    def __init__(self, index: int) -> None:
+        self.url = f"udpm://239.255.76.67:{_port(index)}?ttl=0"
+        tag = f"{os.getpid()}_{index}"
+        self.status, self.command = f"ST_{tag}", f"CMD_{tag}"
+        self.sets = [
+            f"device.status_channel={self.status}",
+            f"device.command_channel={self.command}",
+        ]
+
+
+def start(role: str, out: Path, link: Link, *sets: str, lockstep: bool = False):
+    """`satfault ROLE SCENARIO` as a subprocess on the test's bus."""
+    args = [sys.executable, "-m", "satfault_drake", role, SCENARIO, "--lcm", link.url]
+    args += ["--out", str(out), *(a for s in (*link.sets, *sets) for a in ("--set", s))]
+    args += ["--lockstep"] if lockstep else []
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def finish(process, limit: float = PROCESS_LIMIT) -> tuple[int, str]:
+    """Waits for the process (killed by its PID past ``limit``); its exit status and stderr."""
+    try:
+        _, err = process.communicate(timeout=limit)
+    except subprocess.TimeoutExpired:
+        os.kill(process.pid, signal.SIGKILL)
+        _, err = process.communicate(timeout=10)
+        pytest.fail(f"pid {process.pid} still running after {limit} s: {err[-2000:]}")
+    return process.returncode, err
+
+
+def stop_all(*processes) -> None:
+    for p in processes:
+        if p.poll() is None:
+            os.kill(p.pid, signal.SIGKILL)
+            p.communicate(timeout=10)
+
+
+def summary(folder: Path) -> dict:
+    return json.loads((folder / "summary.json").read_text())
+
+
+def wait_for_status(link: Link, at_least: float, limit: float = 60.0) -> float:
+    """Listens on the test's bus until a status of utime >= ``at_least`` [s]; its time."""
+    lcm = DrakeLcm(link.url)
+    seen: list[int] = []
+    lcm.Subscribe(link.status, lambda data: seen.append(read_status(data, 2).utime))
+    deadline = time.monotonic() + limit
+    while not seen or seen[-1] < at_least * 1e6:
+        lcm.HandleSubscriptions(10)
+        assert time.monotonic() < deadline, f"no status of t >= {at_least} s in {limit} s"
+    return seen[-1] * 1e-6
+
+
+def offline(*sets: str) -> dict[str, np.ndarray]:
+    return run_simulation(load_scenario(SCENARIO, overrides=parse_set(list(sets)))).log
+
+
+def mean_e_tail(log: dict[str, np.ndarray], tail_s: float) -> float:
+    e = np.linalg.norm(log["e"], axis=1)
+    return float(e[log["t"] >= log["t"][-1] - tail_s].mean())
+
+
+def at_times(log, t: np.ndarray) -> np.ndarray:
+    """The index of each time of ``t`` in the log's (per-tick) times."""
+    index = np.searchsorted(log["t"], t - 1e-9)
+    assert np.allclose(log["t"][index], t, atol=1e-12)
+    return index
+
+
+def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
+    """--lockstep on both sides is the sampled-data loop (zero-order hold at the period): the
+    device's true q equals the offline run's within 1e-6 rad over 10 s.
+
+    The tolerance: the device half integrates the same plant, with the same integrator and
+    accuracy, over the same periods, holding the same torques, so the two differ only where
+    the integrators' steps do (here they do not: the difference measured is 0). 1e-6 rad is
+    far below what a one-period shift of the command gives, which the test checks too: the
+    comparison tells the lockstep loop from the real-time one (delay_periods: 1)."""
+    link = Link(0)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    device = start("device", dev_out, link, "duration=10", lockstep=True)
+    control = start("control", ctl_out, link, "duration=10", lockstep=True)
+    try:
+        assert finish(control)[0] == 0
+        code, err = finish(device)
+        assert code == 0, err
+    finally:
+        stop_all(device, control)
+    dev = dict(np.load(dev_out / "log.npz"))
+    off = offline("duration=10")
+    index = at_times(dev, off["t"])
+    dq = np.abs(dev["q"][index] - off["q"]).max()
+    assert dq <= 1e-6, dq
+    # the controller's log (the statuses it saw) is the offline loop's, signal by signal
+    ctl = dict(np.load(ctl_out / "log.npz"))
+    for name in ("q", "v", "e", "tau_cmd", "theta_hat", "delta_hat", "xi", "V"):
+        assert np.abs(ctl[name] - off[name]).max() <= 1e-6, name
+    assert summary(ctl_out)["status"] == summary(dev_out)["status"] == "completed"
+    # a command one period late (the real-time loop's) is far outside the tolerance
+    late = offline("duration=2", "actuation.delay_periods=1")
+    index = at_times(dev, late["t"])
+    assert np.abs(dev["q"][index] - late["q"]).max() > 1e3 * 1e-6
+
+
+def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
+    """5 s in real time: both complete; the device applies sat((1 − δ) τᵖ) of the command it
+    holds, a command only after the status it answers, zero torque on every stale tick, and
+    the counts agree; the loop tracks within 2x the offline run with the command one period
+    late (``actuation.delay_periods: 1``, the real-time loop's hold) while the machine gives
+    the two processes their periods. A machine that does not (a stale command, a late tick)
+    makes the device stop the arm, and the test then holds it to that."""
+    link = Link(1)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    # (a loaded machine may pause a process for a while: the controller waits 1 s for a status)
+    sets = ("duration=5", "device.status_timeout_periods=1000")
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets, "backend=fused")
+    try:
+        code, err = finish(control)
+        assert code == 0, err
+        assert finish(device)[0] == 0
+    finally:
+        stop_all(device, control)
+    ctl, dev = summary(ctl_out), summary(dev_out)
+    assert ctl["status"] == dev["status"] == "completed"
+    log = dict(np.load(dev_out / "log.npz"))
+    scenario = load_scenario(SCENARIO)
+    u_max, delta = np.array(scenario.actuator.u_max), np.array(scenario.actuator.delta)
+    expected = np.clip((1 - delta) * log["tau_cmd"], -u_max, u_max)
+    assert np.abs(log["tau_applied"] - expected).max() <= 1e-12
+    assert log["t"][-1] == pytest.approx(5.0)
+    running = log["mode"] != 1
+    assert np.all(log["command_age"][running][1:] >= T - 1e-9)  # answered statuses only
+    stopped = log["mode"] == 4
+    assert np.all(log["tau_cmd"][stopped] == 0.0)
+    assert dev["counts"]["stale_periods"] == int(stopped.sum())
+    # every command the device received was sent, every status the controller saw was sent
+    counts = dev["counts"]
+    assert 0 < counts["commands_received"] <= ctl["counts"]["commands_sent"]
+    assert 0 < ctl["counts"]["statuses_received"] <= counts["statuses_sent"]
+    timing = ctl["timing"]
+    assert timing["compute_us"]["count"] == (
+        ctl["counts"]["statuses_received"] - ctl["counts"]["statuses_skipped"]
+    )
+    assert 0 < timing["loop_period_us"]["p50"] <= timing["loop_period_us"]["p99"]
+    late = offline("duration=5", "actuation.delay_periods=1")
+    tail = ctl["metrics"]["tail_s"]
+    if stopped.any() or dev["timing"]["on_time_fraction"] < 0.9:  # the machine fell behind
+        assert dev["stale_events"] or counts["commands_received"] < ctl["counts"]["commands_sent"]
+    else:
+        assert ctl["metrics"]["mean_e_tail"] <= 2 * mean_e_tail(late, tail)
+
+
+def test_controller_killed_the_device_applies_zero_torque_within_5_periods(tmp_path):
+    link = Link(2)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    sets = ("duration=2.5", "device.status_timeout_periods=1000")
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets)
+    try:
+        wait_for_status(link, 0.5)
+        os.kill(control.pid, signal.SIGKILL)
+        control.communicate(timeout=10)
+        code, err = finish(device)
+        assert code == 0, err
+    finally:
+        stop_all(device, control)
+    s = summary(dev_out)
+    assert s["status"] == "completed"
+    assert s["stale_events"], s
+    event = s["stale_events"][-1]
+    assert event["periods_since_last_command"] <= 5
+    log = dict(np.load(dev_out / "log.npz"))
+    after = log["t"] >= event["t"] - 1e-12
+    assert np.all(log["tau_applied"][after] == 0.0)
+    assert np.all(log["mode"][after] == 4)  # MODE_STOPPED
+    assert s["counts"]["stale_periods"] == int(after.sum())
+    # before it, a command was applied at every tick since the first
+    assert np.all(log["command_age"][~after][1:] <= 4 * T + 1e-9)
+
+
+def test_device_killed_the_controller_stops_lost_device_with_its_log(tmp_path):
+    link = Link(3)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    listener = DrakeLcm(link.url)
+    commands: list[np.ndarray] = []
+    listener.Subscribe(link.command, lambda data: commands.append(read_command(data, 2).tau))
+    sets = ("duration=5", "device.status_timeout_periods=200")
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets)
+    try:
+        t_kill = wait_for_status(link, 0.5)
+        os.kill(device.pid, signal.SIGKILL)
+        device.communicate(timeout=10)
+        deadline = time.monotonic() + PROCESS_LIMIT
+        while control.poll() is None and time.monotonic() < deadline:
+            listener.HandleSubscriptions(10)  # (the socket's buffer drained as they come)
+        code, err = finish(control)
+        assert code == 3, err
+        assert "lost_device" in err and "Traceback" not in err
+        while listener.HandleSubscriptions(50):
+            pass
+    finally:
+        stop_all(device, control)
+    s = summary(ctl_out)
+    assert s["status"] == "lost_device"
+    log = dict(np.load(ctl_out / "log.npz"))
+    assert t_kill - 0.1 <= log["t"][-1] <= s["t_end"] <= 5.0
+    assert commands and np.all(commands[-1] == 0.0)  # its last word: zero torque
+
+
+def test_dropped_and_delayed_messages_are_counted_and_tracking_stays_bounded(tmp_path):
+    """5 % of the messages dropped each way and 2 ms added to every command: the device
+    counts both, the controller counts the statuses it lost (the device's drops), and the loop
+    tracks worse than the offline one but stays bounded."""
+    link = Link(4)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    sets = (
+        "duration=3",
+        "device.status_timeout_periods=1000",
+        "device.command_timeout_periods=20",
+        "device.faults.drop_fraction=0.05",
+        "device.faults.delay=0.002",
+    )
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets)
+    try:
+        code, err = finish(control)
+        assert code == 0, err
+        assert finish(device)[0] == 0
+    finally:
+        stop_all(device, control)
+    dev, ctl = summary(dev_out), summary(ctl_out)
+    counts = dev["counts"]
+    sent = counts["statuses_sent"] + counts["statuses_dropped"]
+    assert 0.02 * sent <= counts["statuses_dropped"] <= 0.09 * sent
+    received = counts["commands_received"]
+    assert 0.02 * received <= counts["commands_dropped"] <= 0.09 * received
+    assert counts["commands_delayed"] == received - counts["commands_dropped"]
+    # the controller lost at least the statuses the device dropped in the run (not in the
+    # handshake's or the end's repeats), and more when it was too slow for a period
+    assert counts["statuses_dropped_running"] > 0
+    assert ctl["counts"]["statuses_lost"] >= counts["statuses_dropped_running"] - 1
+    messages = dict(np.load(dev_out / "messages.npz"))
+    assert messages["command_wall"].size == received
+    log = dict(np.load(dev_out / "log.npz"))
+    ran = log["mode"] != 1  # after the first command
+    assert np.median(log["command_age"][ran]) >= 2 * T  # the 2 ms the device added
+    # degraded: worse than the offline loop; bounded: the saturated torque keeps the arm's
+    # state finite and its speed far below the run guard's limit (the offline run's peak is
+    # a few rad/s)
+    off = offline("duration=3")
+    tail = ctl["metrics"]["tail_s"]
+    assert ctl["metrics"]["mean_e_tail"] > mean_e_tail(off, tail)
+    assert np.isfinite(log["q"]).all() and np.abs(log["v"]).max() < 100.0
+    assert ctl["status"] == dev["status"] == "completed"
+
+
+def test_malformed_wrong_size_and_nan_commands_are_counted_and_refused(tmp_path):
+    """The test plays a hostile controller: garbage bytes, a 3-joint command, a NaN torque,
+    a status-channel message on the command channel; then good commands. The device refuses
+    and counts each (NaN: zero torque, logged), and never prints a traceback."""
+    link = Link(5)
+    dev_out = tmp_path / "device"
+    device = start("device", dev_out, link, "duration=0.3", "device.command_timeout_periods=1000")
+    lcm = DrakeLcm(link.url)
+    statuses: list[int] = []
+    lcm.Subscribe(link.status, lambda data: statuses.append(read_status(data, 2).utime))
+    try:
+        deadline = time.monotonic() + 60
+        while not statuses:  # the device's handshake
+            lcm.HandleSubscriptions(10)
+            assert time.monotonic() < deadline
+        for data in (
+            b"\x00garbage",
+            command_message(0, np.zeros(3)),
+            status_message(0, np.zeros(4), np.zeros(2), np.zeros(2), 1.0, 2, 0.0),
+        ):  # (a bus's subscription keeps one message between two handlings: spaced out)
+            lcm.Publish(link.command, data)
+            time.sleep(0.02)
+        lcm.Publish(link.command, command_message(0, np.array([1.0, 2.0])))  # starts the run
+        time.sleep(0.05)
+        lcm.Publish(link.command, command_message(0, np.array([np.nan, 1.0])))
+        time.sleep(0.05)
+        lcm.Publish(link.command, command_message(int(0.1e6), np.array([3.0, 4.0])))
+        code, err = finish(device)
+    finally:
+        stop_all(device)
+    assert code == 0, err
+    assert "Traceback" not in err
+    s = summary(dev_out)
+    refused = s["counts"]["commands_refused"]
+    assert refused["malformed"] == 2  # the garbage and the status (not a command's fingerprint)
+    assert refused["wrong_joint_count"] == 1
+    assert refused["non_finite"] == 1
+    assert len(s["non_finite_commands"]) == 1
+    log = dict(np.load(dev_out / "log.npz"))
+    t_nan = s["non_finite_commands"][0]["t"]
+    nan_ticks = (log["t"] >= t_nan) & (log["tau_cmd"][:, 1] != 4.0)
+    assert nan_ticks.any() and np.all(log["tau_cmd"][nan_ticks] == 0.0)
+    assert np.all(np.isfinite(log["tau_applied"]))
+    assert np.all(log["tau_cmd"][log["t"] < t_nan - 2 * T][1:] == [1.0, 2.0])
+
+
+def test_hostile_statuses_are_counted_and_refused_by_the_controller(tmp_path):
+    """The test plays a hostile device: garbage, a 3-joint status, a NaN position; the
+    controller refuses and counts each, answers the good one, and stops lost_device with
+    its log when the statuses stop."""
+    link = Link(6)
+    ctl_out = tmp_path / "control"
+    control = start("control", ctl_out, link, "device.status_timeout_periods=100")
+    lcm = DrakeLcm(link.url)
+    answered: list[int] = []
+    lcm.Subscribe(link.command, lambda data: answered.append(read_command(data, 2).utime))
+    good = status_message(0, np.array([-0.15, 1.5, 0, 0]), np.zeros(2), np.zeros(2), 0, 1, 0)
+    try:
+        deadline = time.monotonic() + 60
+        while not answered:  # until the controller is up and answers the first status
+            lcm.Publish(link.status, good)
+            lcm.HandleSubscriptions(20)
+            assert time.monotonic() < deadline
+        for data in (
+            b"\x01\x02",
+            status_message(1000, np.zeros(6), np.zeros(3), np.zeros(3), 0, 2, 0),
+            status_message(1000, np.array([np.nan, 0, 0, 0]), np.zeros(2), np.zeros(2), 0, 2, 0),
+        ):  # (spaced out, as above)
+            lcm.Publish(link.status, data)
+            time.sleep(0.02)
+        code, err = finish(control)
+    finally:
+        stop_all(control)
+    assert code == 3 and "Traceback" not in err, err
+    s = summary(ctl_out)
+    assert s["status"] == "lost_device"
+    assert s["counts"]["statuses_refused"] == {
+        "malformed": 1,
+        "wrong_joint_count": 1,
+        "non_finite": 1,
+        "wrong_mode": 0,
+    }
+    assert (ctl_out / "log.npz").exists()
