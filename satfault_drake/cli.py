@@ -892,6 +892,12 @@ def make_parser() -> argparse.ArgumentParser:
         help="time the Drake side only (no tight reference, no scipy ladder)",
     )
     bench.add_argument(
+        "--realtime",
+        action="store_true",
+        help="the two-process 1 kHz run over LCM in real time, a row per controller backend "
+        "(30 s each; --set duration=S for shorter)",
+    )
+    bench.add_argument(
         "--arms",
         action="store_true",
         help="the cost against the arm's size: the proposed run of arms of 2, 3, 6 and 7 joints",
@@ -991,6 +997,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise CliError("--full: not allowed with scenarios; it runs the five paper scenarios")
     if args.arms:
         return _bench_arms(args)
+    if args.realtime:
+        return _bench_realtime(args)
     quick = not args.scenarios and not args.full
     repeats = args.repeats
     if repeats is None:
@@ -1027,6 +1035,30 @@ def cmd_bench(args: argparse.Namespace) -> int:
     )
     bench.write_report(report, out)
     print(bench.format_table(report))
+    return EXIT_OK
+
+
+def _bench_realtime(args: argparse.Namespace) -> int:
+    """satfault bench --realtime: the two-process 1 kHz run per backend (device/bench.py)."""
+    from satfault_drake.device import bench as realtime
+
+    if args.scenarios or args.full or args.arms:
+        raise CliError("--realtime: not allowed with scenarios, --full or --arms")
+    out = Path(args.out)
+    if out.suffix != ".json":
+        raise CliError(f"--out {out}: is not allowed; a .json file")
+    _refuse_existing([out], args.force)
+    duration = float(parse_set(args.set).get("duration", realtime.REALTIME_DURATION))
+    if not 0 < duration <= 600:
+        raise CliError(f"--set duration={duration:g}: is not allowed; in (0, 600] s")
+
+    def progress(message: str) -> None:
+        print(f"satfault bench: {message}", file=sys.stderr, flush=True)
+
+    rows = realtime.realtime_rows(duration=duration, progress=progress)
+    report = {"realtime": rows, "targets": realtime.REALTIME_TARGETS}
+    write_atomic(out, json.dumps(report, indent=2) + "\n")
+    print(realtime.format_realtime_table(rows))
     return EXIT_OK
 
 

@@ -126,7 +126,7 @@ def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
     link = Link(0)
     dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
     device = start("device", dev_out, link, "duration=10", lockstep=True)
-    control = start("control", ctl_out, link, "duration=10", lockstep=True)
+    control = start("control", ctl_out, link, "duration=10", "backend=fused", lockstep=True)
     try:
         assert finish(control)[0] == 0
         code, err = finish(device)
@@ -134,7 +134,7 @@ def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
     finally:
         stop_all(device, control)
     dev = dict(np.load(dev_out / "log.npz"))
-    off = offline("duration=10")
+    off = offline("duration=10", "backend=fused")
     index = at_times(dev, off["t"])
     dq = np.abs(dev["q"][index] - off["q"]).max()
     assert dq <= 1e-6, dq
@@ -386,3 +386,24 @@ def test_hostile_statuses_are_counted_and_refused_by_the_controller(tmp_path):
         "wrong_mode": 0,
     }
     assert (ctl_out / "log.npz").exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "needles"),
+    [
+        (["device", "ideal"], ["time_model.kind", "sampled"]),
+        (["control", SCENARIO, "--set", "actuation.delay_periods=1"], ["actuation"]),
+        (["device", SCENARIO, "--lockstep", "--set", "device.faults.delay=0.002"], ["lockstep"]),
+        (["control", SCENARIO, "--set", "device.bus=other"], ["device.bus"]),
+        (["device", SCENARIO, "--set", "device.faults.drop_fraction=1.5"], ["drop_fraction"]),
+        (["control", SCENARIO, "--set", "device.command_channel=SATFAULT_STATUS"], ["channel"]),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, needles):
+    from conftest import assert_one_line_error, satfault
+
+    out = tmp_path / "out"
+    result = satfault(*args, "--out", out)
+    assert result.returncode == 2
+    assert_one_line_error(result.stderr, *needles)
+    assert not out.exists()
