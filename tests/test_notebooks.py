@@ -21,6 +21,7 @@ NAMES = (
     "02_paper_section4.ipynb",
     "03_fault_mid_run.ipynb",
     "04_touch_experiment.ipynb",
+    "06_device_over_lcm.ipynb",
 )
 QUICK_ENV = "SATFAULT_NOTEBOOK_QUICK"
 # Seconds per cell; a quick-mode cell takes at most ~10 s on an idle 2-core machine.
@@ -77,7 +78,7 @@ def check_ran(nb):
     return images
 
 
-def test_the_four_notebooks_are_there():
+def test_the_notebooks_are_there():
     assert sorted(p.name for p in NOTEBOOKS.glob("*.ipynb")) == sorted(NAMES)
 
 
@@ -133,3 +134,11 @@ def test_04_touch_experiment(monkeypatch):
     assert int(m.group(1)) > 900
     # Figs. 6-7, the null-space figure, the chatter window and the shipped sweep figure.
     assert len(images) >= 5
+
+
+def test_06_device_over_lcm(monkeypatch):
+    nb = execute("06_device_over_lcm.ipynb", monkeypatch)
+    check_ran(nb)
+    m = re.search(r"lockstep max \|Δq\| = (\S+) rad", stdout(nb))
+    assert m, "no lockstep deviation printed"
+    assert float(m.group(1)) <= 1e-6

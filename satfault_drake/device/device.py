@@ -61,6 +61,10 @@ DEVICE_FILES = ("log.npz", "messages.npz", "summary.json", "scenario.yaml")
 OUTCOMES = ("accepted", "dropped", *REFUSALS, "out_of_order")
 # The window of control_command_success_rate [periods].
 SUCCESS_WINDOW = 100
+# The handshake's status, and a lockstep status whose command has not come, are sent again
+# after this long [s] (the bus keeps one message a channel between two handlings: a
+# repeated message may push out the next).
+RESEND_S = 0.02
 # The real-time run's last status is sent this many times more, a period apart.
 END_REPEATS = 10
 
@@ -156,6 +160,7 @@ def run_device(
     counts = {k: 0 for k in ("statuses_sent", "statuses_dropped", "commands_over_u_max")}
     # the drops of the run's statuses, not of the handshake's or the end's repeats
     counts["statuses_dropped_running"] = 0
+    counts["statuses_resent"] = 0  # --lockstep: a status sent again, its command not come
     refused = {k: 0 for k in REFUSALS}
     out_of_order = 0
     stale_events: list[dict[str, Any]] = []
@@ -263,7 +268,7 @@ def run_device(
         deadline = time.perf_counter() + config.start_timeout
         while not started:
             publish(0)
-            lcm.HandleSubscriptions(max(1, int(T * 1e3)))
+            lcm.HandleSubscriptions(int(RESEND_S * 1e3))
             take(time.perf_counter())
             if current is not None:
                 started = True
@@ -302,10 +307,15 @@ def run_device(
             if lockstep and k <= steps:  # publish t_{k}, wait for its command
                 publish(k)
                 deadline = time.perf_counter() + config.lockstep_timeout
+                resend = time.perf_counter() + RESEND_S
                 want = utime_of(k * T)
                 while current is None or current.utime < want:
                     lcm.HandleSubscriptions(1)
                     take(time.perf_counter())
+                    if time.perf_counter() > resend:  # a message lost on the bus: again
+                        publish(k)
+                        counts["statuses_resent"] += 1
+                        resend += RESEND_S
                     if time.perf_counter() > deadline:
                         status = "lost_controller"
                         reason = (
