@@ -33,6 +33,7 @@ from satfault_drake.simulate import run_simulation
 pytestmark = pytest.mark.xdist_group("device")  # one worker: the real-time runs take turns
 
 SCENARIO = "fig3_proposed_sat_fault_1khz"
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 T = 1e-3
 # The longest a started process may take (startup, run, writing its folder) [s].
 PROCESS_LIMIT = 120.0
@@ -56,9 +57,9 @@ class Link:
         ]
 
 
-def start(role: str, out: Path, link: Link, *sets: str, lockstep: bool = False):
+def start(role: str, out: Path, link: Link, *sets: str, lockstep: bool = False, scenario=SCENARIO):
     """`satfault ROLE SCENARIO` as a subprocess on the test's bus."""
-    args = [sys.executable, "-m", "satfault_drake", role, SCENARIO, "--lcm", link.url]
+    args = [sys.executable, "-m", "satfault_drake", role, str(scenario), "--lcm", link.url]
     args += ["--out", str(out), *(a for s in (*link.sets, *sets) for a in ("--set", s))]
     args += ["--lockstep"] if lockstep else []
     return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -147,6 +148,39 @@ def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
     late = offline("duration=2", "actuation.delay_periods=1")
     index = at_times(dev, late["t"])
     assert np.abs(dev["q"][index] - late["q"]).max() > 1e3 * 1e-6
+
+
+def test_lockstep_with_the_devices_encoders_and_friction_equals_the_offline_run(tmp_path):
+    """The Touch with its encoders' quantization, velocity filter and joint friction (the
+    device's effects, in the device process): lockstep equals the offline run, the arm's true
+    q and the controller's commands and estimates alike; the controller's q is the encoders'
+    (within half a count of the true one)."""
+    import yaml
+
+    data = yaml.safe_load((DIAGRAMS / "touch_proposed_hardware.yaml").read_text())
+    data.pop("actuation")  # (the two processes' delay is their own)
+    scenario = tmp_path / "touch.yaml"
+    scenario.write_text(yaml.safe_dump(data))
+    link = Link(7)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    sets = ("duration=0.1", "backend=fused")
+    device = start("device", dev_out, link, *sets, lockstep=True, scenario=scenario)
+    control = start("control", ctl_out, link, *sets, lockstep=True, scenario=scenario)
+    try:
+        assert finish(control)[0] == 0
+        assert finish(device)[0] == 0
+    finally:
+        stop_all(device, control)
+    off = run_simulation(
+        load_scenario(scenario, overrides={"duration": 0.1, "backend": "fused"})
+    ).log
+    dev, ctl = dict(np.load(dev_out / "log.npz")), dict(np.load(ctl_out / "log.npz"))
+    assert np.abs(dev["q"][at_times(dev, off["t"])] - off["q"]).max() <= 1e-6
+    for name in ("tau_cmd", "theta_hat", "delta_hat", "xi"):
+        assert np.abs(ctl[name] - off[name]).max() <= 1e-6, name
+    step = 2 * np.pi / np.array(data["sensing"]["counts_per_revolution"])
+    assert np.all(np.abs(ctl["q"] - off["q"]) <= step / 2 + 1e-12)
+    assert np.abs(ctl["q"] - off["q"]).max() > 0  # (the encoders' q, not the true one)
 
 
 def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
