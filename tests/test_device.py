@@ -389,16 +389,16 @@ def test_malformed_wrong_size_and_nan_commands_are_counted_and_refused(tmp_path)
     assert np.all(log["tau_cmd"][log["t"] < t_nan - 2 * T][1:] == [1.0, 2.0])
 
 
-def test_hostile_statuses_are_counted_and_refused_by_the_controller(tmp_path):
+def test_hostile_statuses_are_refused_and_sigterm_sends_zero_torque_keeping_the_log(tmp_path):
     """The test plays a hostile device: garbage, a 3-joint status, a NaN position; the
-    controller refuses and counts each, answers the good one, and stops lost_device with
-    its log when the statuses stop."""
+    controller refuses and counts each after answering the good one. SIGTERM then stops it
+    `interrupted`: a zero-torque command first, its log kept."""
     link = Link(6)
     ctl_out = tmp_path / "control"
-    control = start("control", ctl_out, link, "device.status_timeout_periods=100")
+    control = start("control", ctl_out, link, "device.status_timeout_periods=10000")
     lcm = DrakeLcm(link.url)
-    answered: list[int] = []
-    lcm.Subscribe(link.command, lambda data: answered.append(read_command(data, 2).utime))
+    answered: list = []
+    lcm.Subscribe(link.command, lambda data: answered.append(read_command(data, 2)))
     good = status_message(0, np.array([-0.15, 1.5, 0, 0]), np.zeros(2), np.zeros(2), 0, 1, 0)
     try:
         deadline = time.monotonic() + 60
@@ -413,19 +413,31 @@ def test_hostile_statuses_are_counted_and_refused_by_the_controller(tmp_path):
         ):  # (spaced out, as above)
             lcm.Publish(link.status, data)
             time.sleep(0.02)
+        time.sleep(0.2)
+        while lcm.HandleSubscriptions(10):
+            pass
+        before = len(answered)
+        os.kill(control.pid, signal.SIGTERM)
+        deadline = time.monotonic() + PROCESS_LIMIT
+        while control.poll() is None and time.monotonic() < deadline:
+            lcm.HandleSubscriptions(10)
         code, err = finish(control)
+        lcm.HandleSubscriptions(50)
     finally:
         stop_all(control)
     assert code == 3 and "Traceback" not in err, err
     s = summary(ctl_out)
-    assert s["status"] == "lost_device"
+    assert s["status"] == "interrupted"
     assert s["counts"]["statuses_refused"] == {
         "malformed": 1,
         "wrong_joint_count": 1,
         "non_finite": 1,
         "wrong_mode": 0,
     }
-    assert (ctl_out / "log.npz").exists()
+    assert len(answered) == before + 1 and np.all(answered[-1].tau == 0.0)
+    assert answered[-1].utime == 0  # (answering the last good status)
+    log = dict(np.load(ctl_out / "log.npz"))
+    assert log["t"].size == 1 and log["t"][0] == 0.0
 
 
 @pytest.mark.parametrize(
