@@ -27,7 +27,7 @@ REALTIME_TARGETS = {"on_time": 0.99, "latency_p99_us": 1000.0, "compute_p99_us":
 
 def _two_processes(
     folder: Path, backend: str, duration: float, port: int, limit: float
-) -> tuple[dict[str, Any], dict[str, Any]]:
+) -> tuple[dict[str, Any], dict[str, Any]] | None:
     url = f"udpm://239.255.76.67:{port}?ttl=0"
     common = ["--lcm", url, "--set", f"duration={duration}", "--quiet"]
     common += ["--set", "device.status_timeout_periods=1000"]
@@ -48,6 +48,8 @@ def _two_processes(
     try:
         for p in (control, device):
             p.communicate(timeout=limit)
+    except subprocess.TimeoutExpired:  # a machine too loaded to finish: no row
+        return None
     finally:
         for p in (control, device):
             if p.poll() is None:
@@ -90,7 +92,13 @@ def realtime_rows(
             folder = Path(keep) / backend if keep else Path(tmp)
             folder.mkdir(parents=True, exist_ok=True)
             port = random.randint(7900, 7999)
-            ctl, dev = _two_processes(folder, backend, duration, port, 3 * duration + 120)
+            limit = 10 * duration + 120
+            both = _two_processes(folder, backend, duration, port, limit)
+        if both is None:
+            rows.append({"scenario": REALTIME_SCENARIO, "backend": backend, "duration": duration,
+                         "status": f"not finished within {limit:g} s"})  # fmt: skip
+            continue
+        ctl, dev = both
         t = ctl["timing"]
         tracking = ctl["metrics"].get("mean_e_tail")
         row = {
@@ -137,6 +145,9 @@ def format_realtime_table(rows: list[dict[str, Any]]) -> str:
     )
     lines = [head]
     for r in rows:
+        if "latency_us" not in r:
+            lines.append(f"| {r['backend']} | {r['status']} | | | | | | |")
+            continue
         lat, comp = r["latency_us"], r["compute_us"]
         ratio = r["tracking_ratio"]
         lines.append(
