@@ -7,10 +7,9 @@ tick t_k = k T it publishes the status (messages.py) and applies the last comman
 received, from that tick on (as FRI and libfranka read a command at the next cycle: the
 real-time loop is the sampled-data one with the command one period late, the offline
 scenario with ``actuation.delay_periods: 1``, when the round trip is under a period). In
-``--lockstep`` the
-simulator runs as fast as it can: the device publishes the status of t_k, waits for the
-command computed from it, and applies that command over [t_k, t_{k+1}) — the zero-order hold
-of the sampled-data simulation.
+``--lockstep`` the simulator runs as fast as it can: the device publishes the status of t_k,
+waits for the command computed from it, and applies that command over [t_k, t_{k+1}) — the
+zero-order hold of the sampled-data simulation.
 
 Its safety is the real drivers': a command computed from a status more than
 ``device.command_timeout_periods`` periods old means zero torque (each such stop counted,
