@@ -210,6 +210,12 @@ def run_simulation(
     Jacobian's condition number crosses its limit (without damping), the wall clock runs out,
     the integrator fails, or the user interrupts. The pre-run checks' ``warnings``
     (:func:`satfault_drake.checks.pre_run_warnings`, computed unless given) go into the summary.
+    A run paced by ``simulator.target_realtime_rate`` waits after each step in the run
+    guard's sleep, which a signal interrupts and the wall-clock cap ends (not Drake's).
+
+    Raises:
+        satfault_drake.files.DrakeAssertionError: one of Drake's internal checks failed
+            while building (pydrake's SystemExit, raised as this RuntimeError instead).
     """
     if built is None:
         built = build_diagram(scenario)

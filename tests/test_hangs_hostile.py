@@ -202,8 +202,9 @@ def test_a_scheduler_that_does_not_answer_is_refused_within_the_limit(monkeypatc
         b"\xff" * 64,  # the garbage: distributed allocated 3 EiB for its length
         b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nhi",
         struct.pack("Q", 64) + b"\x05" + b"\x00" * 63,  # a sane length, then no frames
+        struct.pack("Q", 4 << 30) + b"\x00" * 64,  # 4 GiB announced: one Dask would allocate
     ],
-    ids=["garbage", "http", "no-frames"],
+    ids=["garbage", "http", "no-frames", "4GiB-announced"],
 )
 def test_a_peer_that_is_not_a_dask_scheduler_is_one_line_and_exit_2(tmp_path, capsys, answer):
     path = write_sweep(tmp_path / "in", TINY)
