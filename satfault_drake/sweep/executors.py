@@ -261,6 +261,8 @@ def probe_scheduler(address: str, deadline: float) -> None:
             raise _scheduler_error(address, not_dask)
         frames, missing = unpack_frames(message, partial=True)
         handshake = loads(frames, deserialize=False) if not missing else None  # type: ignore[no-untyped-call]
+        if isinstance(handshake, dict):  # ours back, so the scheduler sees a complete one
+            sock.sendall(_handshake(handshake))
     except SweepError:
         raise
     except OSError as e:
@@ -271,6 +273,22 @@ def probe_scheduler(address: str, deadline: float) -> None:
         sock.close()
     if not (isinstance(handshake, dict) and {"compression", "python"} <= handshake.keys()):
         raise _scheduler_error(address, not_dask)
+
+
+def _handshake(theirs: dict[str, Any]) -> bytes:
+    """Dask's handshake message as its tcp comm frames it: the length, the frames' prelude,
+    the frames (this process's Python and the scheduler's pickle protocol, no compression)."""
+    from distributed.protocol.core import dumps
+    from distributed.protocol.utils import pack_frames_prelude
+
+    info = {
+        "compression": None,
+        "python": tuple(sys.version_info)[:3],
+        "pickle-protocol": theirs.get("pickle-protocol", 5),
+    }
+    frames = [bytes(frame) for frame in dumps(info)]
+    body = pack_frames_prelude(frames) + b"".join(frames)
+    return struct.pack("Q", len(body)) + body
 
 
 def _tls_socket(sock: socket.socket, host: str, deadline: float, address: str) -> Any:
