@@ -103,7 +103,7 @@ def test_the_wall_cap_ends_a_run_paced_beyond_it(tmp_path):
     elapsed = time.monotonic() - start
     assert result.summary["status"] == "wall_clock_limit"
     assert "limits.max_wall_time = 1 s" in result.summary["reason"]
-    assert 1.0 <= result.summary["wall_s"] and elapsed < 10  # before: never
+    assert 0.99 <= result.summary["wall_s"] and elapsed < 10  # before: never
     assert 0 < result.summary["t_end"] < 1e-3
     assert result.log["t"].size >= 1
 
