@@ -734,8 +734,9 @@ def make_parser() -> argparse.ArgumentParser:
         "check the scenario files' runs against their golden logs, or regenerate them",
         "Reruns each scenario and compares its log, downsampled to 0.1 s, with the stored "
         "golden signal by signal, with the tolerances of satfault_drake/golden.py. Exit 1 when "
-        "a run differs. --update rewrites the goldens and prints what changed: a deliberate "
-        "act, never automatic.",
+        "a run differs, 3 when a run stops early (diverged, failed, interrupted: nothing is "
+        "compared, no golden written). --update rewrites the goldens and prints what changed: "
+        "a deliberate act, never automatic.",
         "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update\n"
         "  satfault golden --backend compiled",
     )
