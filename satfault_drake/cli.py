@@ -718,7 +718,10 @@ def make_parser() -> argparse.ArgumentParser:
         "--workers", type=int, metavar="N", help="local worker processes (default: every core)"
     )
     where.add_argument(
-        "--scheduler", metavar="ADDRESS", help="run on this Dask distributed scheduler instead"
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask distributed scheduler instead: tcp://HOST:PORT, tls://HOST:PORT "
+        "or HOST:PORT; it must answer within 10 s",
     )
     sweep.add_argument(
         "--force",
