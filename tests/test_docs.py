@@ -44,6 +44,8 @@ def satfault_commands(path: Path) -> list[list[str]]:
         for line in block.splitlines():
             for part in line.split("&&"):
                 words = shlex.split(part, comments=True)
+                if words[-1:] == ["&"]:  # started in the background
+                    words = words[:-1]
                 if words and words[0].split("/")[-1] == "satfault":
                     commands.append(words[1:])
     return commands
