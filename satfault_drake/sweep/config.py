@@ -369,11 +369,22 @@ def _check_text(filename: str | Path | None, data: str | None) -> None:
 
 
 def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -> Sweep:
-    """Loads and checks a sweep file (or YAML text); raises :class:`SweepError` on bad input.
+    """Loads and checks a sweep file (or YAML text).
 
-    Scenario files are relative to the sweep file (to the working folder for ``data``). Every
-    scenario is loaded and validated with ``set`` applied; the points' own values are validated
-    only when they run (a refused point is a ``rejected`` row).
+    Scenario files are relative to the sweep file (to the working folder for ``data``), or the
+    names of bundled scenarios. Every scenario is loaded and validated with ``set`` applied;
+    the points' own values are validated only when they run (a refused point is a
+    ``rejected`` row).
+
+    Args:
+        filename: The sweep file, or a bundled sweep's name; None with ``data``.
+        data: The sweep as YAML text, in place of a file.
+
+    Returns:
+        The sweep: its scenarios, axes, points and digest.
+
+    Raises:
+        SweepError: Bad input, in one line naming the field.
     """
     if filename is not None:
         filename = scenario_file(filename) or filename  # a file, or a bundled sweep's name
@@ -466,6 +477,16 @@ def point_overrides(sweep: Sweep, values: Iterable[Any]) -> dict[str, Any]:
     ``{"actuator.u_max": 12.0, "actuator.delta[1]": 0.45}``: a number for a list field sets
     every entry, ``[i]`` one entry; ``load_scenario`` applies them in order, so two axes on
     entries of one list combine.
+
+    Args:
+        sweep: The sweep.
+        values: The point's value on each axis, in the axes' order.
+
+    Returns:
+        The dotted field paths and their values.
+
+    Raises:
+        ValueError: ``values`` has not one value per axis.
     """
     out: dict[str, Any] = {}
     for axis, value in zip(sweep.axes, values, strict=True):
@@ -474,7 +495,17 @@ def point_overrides(sweep: Sweep, values: Iterable[Any]) -> dict[str, Any]:
 
 
 def sweep_yaml(sweep: Sweep) -> str:
-    """The sweep as resolved (scenario files by absolute path), headed by its digest."""
+    """The sweep as resolved (scenario files by absolute path), headed by its digest.
+
+    Args:
+        sweep: The loaded sweep.
+
+    Returns:
+        The YAML text of ``sweep.yaml``, which reruns the sweep.
+
+    Raises:
+        Nothing.
+    """
     cfg = sweep.config
     axes = []
     for a, given in zip(sweep.axes, cfg.axes, strict=True):

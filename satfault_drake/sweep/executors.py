@@ -47,6 +47,15 @@ def run_point(task: dict[str, Any]) -> dict[str, Any]:
     (``scenario_yaml``) and the point's ``overrides``. A point whose scenario does not validate
     is a row with status ``rejected``; an error while building or running it is ``failed``.
     Self-contained (no files read but the scenario's URDF), so it runs on any Dask worker.
+
+    Args:
+        task: The point: ``row``, ``scenario_yaml`` and ``overrides``.
+
+    Returns:
+        The row: the identifying columns, the status, t_end, wall time and the run's metrics.
+
+    Raises:
+        Nothing for a bad point or a failing run: those are rows (``rejected``, ``failed``).
     """
     from satfault_drake.simulate import run_simulation
 
@@ -117,7 +126,14 @@ def _init_worker(parent: int) -> None:
 
 
 def default_workers() -> int:
-    """The cores this process may use."""
+    """The cores this process may use.
+
+    Returns:
+        The number of cores in this process's affinity mask (else the machine's count).
+
+    Raises:
+        Nothing: it falls back to 1 when the count is unknown.
+    """
     if hasattr(os, "sched_getaffinity"):
         return len(os.sched_getaffinity(0))
     return os.cpu_count() or 1

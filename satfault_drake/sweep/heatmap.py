@@ -98,11 +98,23 @@ def _tick_labels(values: list[Any]) -> list[str]:
 
 
 def plot_heatmap(sweep: Sweep, rows: list[dict[str, Any]], metric: str | None = None) -> Any:
-    """The metric over the first two axes, one panel per scenario; returns a matplotlib Figure.
+    """The metric over the first two axes, one panel per scenario.
 
     Grid mode: a cell per point (the median over any further axes). Random mode: a point per
     run coloured by the metric. A run that did not complete is grey, marked with the letter of
     its status (R rejected, D diverged, S singular, W wall clock, I integrator, F failed).
+
+    Args:
+        sweep: The sweep the rows are of.
+        rows: Its rows, as :func:`read_results` gives them.
+        metric: The column to colour by; None for the sweep's ``metric``.
+
+    Returns:
+        A matplotlib Figure.
+
+    Raises:
+        KeyError: ``metric`` is not a column of a completed row (the sweep's own metric is
+            checked when the sweep is loaded).
     """
     from matplotlib.colors import LogNorm, Normalize
 

@@ -84,6 +84,24 @@ def run_sweep(
     (default: every core) run the points; ``scheduler`` (a Dask scheduler address or a
     ``distributed.Client``) sends them to a Dask cluster instead. Rows come in point order
     (by point, then the scenarios in the sweep's order), as results.csv holds them at the end.
+
+    Args:
+        sweep: A sweep file, a bundled sweep's name, or a loaded :class:`Sweep`.
+        out_dir: The sweep's folder (results.csv, sweep.yaml, heatmap.png).
+        workers: Local worker processes; None for one per core.
+        scheduler: A Dask scheduler's address or a ``distributed.Client``, in place of
+            local workers.
+        force: Whether to start this sweep in a folder of another one.
+        progress: Whether to draw a progress bar on stderr.
+        heatmap: Whether to draw heatmap.png at the end.
+        note: Where one-line notes go (stderr by default).
+
+    Returns:
+        The rows, with how many ran now, how many were already done, and the wall time.
+
+    Raises:
+        SweepError: Bad input (the sweep, the folder, the workers or the scheduler), in one
+            line.
     """
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
@@ -180,7 +198,17 @@ def _run_pending(
 
 
 def summary_line(result: SweepResult) -> str:
-    """One line: how many runs ended how, and where the table is."""
+    """One line: how many runs ended how, and where the table is.
+
+    Args:
+        result: A finished sweep.
+
+    Returns:
+        The line.
+
+    Raises:
+        Nothing.
+    """
     counts: dict[str, int] = {}
     for row in result.rows:
         counts[row["status"]] = counts.get(row["status"], 0) + 1

@@ -60,8 +60,16 @@ def _open_nofollow(path: Path, flags: int) -> int:
 def read_results(path: str | Path, text_columns: Iterable[str] = ()) -> list[dict[str, Any]]:
     """The rows of a sweep's results.csv, numbers as numbers (an empty cell is None).
 
-    ``text_columns``: the columns of text axes, read as text whatever they hold (a column that
-    does not parse as numbers is read as text in any case).
+    Args:
+        path: The results.csv file.
+        text_columns: The columns of text axes, read as text whatever they hold (a column that
+            does not parse as numbers is read as text in any case).
+
+    Returns:
+        One dict per row, by column name.
+
+    Raises:
+        OSError: The file cannot be read.
     """
     text_columns = set(text_columns)
     with open(path, newline="", encoding="utf-8") as f:
