@@ -614,12 +614,16 @@ def read_yaml_file(
     """
     path = Path(path)
     label = label or one_line(path, 200)
-    size = path.stat().st_size
-    if size > MAX_YAML_BYTES:
-        raise error(
-            f"{label}: {size} bytes is not allowed; a file of at most {MAX_YAML_BYTES} bytes"
-        )
-    data = path.read_bytes()[: MAX_YAML_BYTES + 1]
+    try:
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise error(
+                f"{label}: {size} bytes is not allowed; a file of at most {MAX_YAML_BYTES} bytes"
+            )
+        with path.open("rb") as f:
+            data = f.read(MAX_YAML_BYTES + 1)
+    except OSError as e:  # no permission, a folder, a name too long...
+        raise error(f"{label}: cannot be read ({e.strerror})") from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:

@@ -1033,7 +1033,10 @@ def read_typed_yaml(
         raise ValueError("give exactly one of filename or data")
     label = str(filename) if filename is not None else kind
     if filename is not None:
-        found = scenario_file(filename)
+        try:
+            found = scenario_file(filename)
+        except OSError as e:  # a name too long, a folder that cannot be searched...
+            raise ScenarioError(f"{one_line(label, 200)}: cannot be read ({e.strerror})") from None
         if found is None:
             names = ", ".join(bundled_names("sweep" if kind == "sweep" else ""))
             raise ScenarioError(
@@ -1067,6 +1070,8 @@ def read_typed_yaml(
     return loaded, base_dir
 
 
+# Longest field path an override may name (the schema's are a few tens of characters).
+MAX_FIELD_CHARS = 200
 _INDEXED = re.compile(r"(?P<path>[^\[\]]+)\[(?P<index>\d+)\]")
 _PATH = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*")
 
@@ -1089,6 +1094,13 @@ def _set_dotted(raw: dict[str, Any], dotted: str, value: Any, schema: Any = None
     or the default, gives them); a single number given to a list field of numbers sets every
     entry. ``schema`` (the dataclass the data is for) supplies the defaults and field types.
     """
+    if len(dotted) > MAX_FIELD_CHARS:
+        raise ScenarioError(
+            not_allowed(
+                "field", dotted, f"a field path of at most {MAX_FIELD_CHARS} characters, e.g. "
+                "actuator.u_max[1]",
+            )
+        )  # fmt: skip
     match = _INDEXED.fullmatch(dotted)
     path = match["path"] if match else dotted
     keys = path.split(".")

@@ -309,6 +309,19 @@ def test_api_misuse_is_bad_input_naming_the_argument(function, args, kwargs, nee
         assert needle in message, (needle, message)
 
 
+def test_a_name_too_long_for_the_system_and_a_field_path_too_long_are_one_line(tmp_path):
+    with pytest.raises(ScenarioError, match=r"cannot be read \(File name too long\)$"):
+        load_scenario("a" * 5000)
+    long_key = "description" + ".a" * 3000
+    with pytest.raises(ScenarioError, match="a field path of at most 200 characters"):
+        load_scenario(FIG3, overrides={long_key: 1})
+    elapsed = refused(
+        tmp_path, *run_argv(FIG3, tmp_path / "o", f"{long_key}=1"),
+        needles=("field: 'description.a.a", "at most 200 characters"),
+    )  # fmt: skip
+    assert elapsed < QUICK
+
+
 def test_a_scenario_object_with_a_wrong_type_is_refused_naming_the_field():
     scenario = Scenario()
     scenario.duration = "3"
