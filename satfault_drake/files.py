@@ -554,7 +554,8 @@ class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no types
         if len(self.indents) + self.flow_level > MAX_YAML_DEPTH:
             raise YamlRefused(
                 f"lists and mappings nested more than {MAX_YAML_DEPTH} levels deep (line "
-                f"{self.line + 1}) are not allowed; a scenario's fields nest a few levels"
+                f"{self.line + 1}) are not allowed; at most {MAX_YAML_DEPTH} (the schema's "
+                "fields nest a few)"
             )
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:

@@ -190,7 +190,7 @@ class RobotConfig:
             low <= self.mass_scale <= high,
             f"{path}.mass_scale",
             self.mass_scale,
-            f"must be in [{low:g}, {high:g}] (1 keeps the URDF's masses)",
+            f"must be a positive number in [{low:g}, {high:g}] (1 keeps the URDF's masses)",
         )
         _bounded(f"{path}.base_pose", self.base_pose, MAX_LENGTH, "(m or rad)")
         axes = self.task_axes
@@ -861,7 +861,7 @@ def plain_value(value: Any, path: str, depth: int = 0) -> Any:
     if depth > MAX_YAML_DEPTH:
         raise ScenarioError(
             f"{path}: lists and mappings nested more than {MAX_YAML_DEPTH} levels deep are not "
-            "allowed; a scenario's fields nest a few levels"
+            f"allowed; at most {MAX_YAML_DEPTH} (the schema's fields nest a few)"
         )
     if isinstance(value, np.ndarray | np.generic):
         value = value.tolist()  # (a numpy scalar's tolist() is its Python value)

@@ -115,6 +115,8 @@ others = st.one_of(
     st.sampled_from(NOT_TEXT),
     st.text(max_size=20),
     st.integers(2, MAX_YAML_DEPTH + 20).map(nested),
+    st.integers(10, 3000).map(lambda n: [1.0] * n),  # long lists
+    st.integers(100, 20_000).map(lambda n: "x" * n),  # long text (--set takes 16 k)
     st.dictionaries(st.text(max_size=4), numbers, max_size=3),
 )
 
