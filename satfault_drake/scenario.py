@@ -296,7 +296,7 @@ class GainsConfig:
                 0 <= value <= MAX_GAIN,
                 f"{path}.{name}",
                 value,
-                f"must be >= 0 and <= {MAX_GAIN:g}",
+                f"must be finite and >= 0, at most {MAX_GAIN:g}",
             )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -339,7 +339,7 @@ class ControllerConfig:
             0 <= self.damping <= MAX_LENGTH,
             f"{path}.damping",
             self.damping,
-            f"must be >= 0 and <= {MAX_LENGTH:g} [m]",
+            f"must be finite and >= 0, at most {MAX_LENGTH:g} [m]",
         )
         _require(
             0 < self.tanh_epsilon <= MAX_FREQUENCY,

@@ -178,7 +178,7 @@ def test_a_description_may_span_lines_and_a_name_may_be_any_text():
 @pytest.mark.parametrize(
     ("item", "allowed"),
     [
-        ("controller.damping=1e200", "controller.damping: 1e+200 is not allowed; must be >= 0"),
+        ("controller.damping=1e200", "controller.damping: 1e+200 is not allowed; must be finite"),
         ("trajectory.amplitude=1e308", "trajectory.amplitude: [1e+308, 1e+308] is not allowed"),
         ("trajectory.center=[1e308,1]", "trajectory.center:"),
         ("trajectory.frequency=1e308", "trajectory.frequency:"),
