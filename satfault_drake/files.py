@@ -937,7 +937,8 @@ class _Loader(yaml.SafeLoader):  # type: ignore[misc]  # PyYAML ships no types
         if len(self.indents) + self.flow_level > MAX_YAML_DEPTH:
             raise YamlRefused(
                 f"lists and mappings nested more than {MAX_YAML_DEPTH} levels deep (line "
-                f"{self.line + 1}) are not allowed; a scenario's fields nest a few levels"
+                f"{self.line + 1}) are not allowed; at most {MAX_YAML_DEPTH} (the schema's "
+                "fields nest a few)"
             )
 
     def construct_mapping(self, node: Any, deep: bool = False) -> Any:
@@ -997,12 +998,16 @@ def read_yaml_file(
     """
     path = Path(path)
     label = label or one_line(path, 200)
-    size = path.stat().st_size
-    if size > MAX_YAML_BYTES:
-        raise error(
-            f"{label}: {size} bytes is not allowed; a file of at most {MAX_YAML_BYTES} bytes"
-        )
-    data = path.read_bytes()[: MAX_YAML_BYTES + 1]
+    try:
+        size = path.stat().st_size
+        if size > MAX_YAML_BYTES:
+            raise error(
+                f"{label}: {size} bytes is not allowed; a file of at most {MAX_YAML_BYTES} bytes"
+            )
+        with path.open("rb") as f:
+            data = f.read(MAX_YAML_BYTES + 1)
+    except OSError as e:  # no permission, a folder, a name too long...
+        raise error(f"{label}: cannot be read ({e.strerror})") from None
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as e:

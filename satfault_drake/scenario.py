@@ -203,7 +203,7 @@ class RobotConfig:
             low <= self.mass_scale <= high,
             f"{path}.mass_scale",
             self.mass_scale,
-            f"must be in [{low:g}, {high:g}] (1 keeps the URDF's masses)",
+            f"must be a positive number in [{low:g}, {high:g}] (1 keeps the URDF's masses)",
         )
         _bounded(f"{path}.base_pose", self.base_pose, MAX_LENGTH, "(m or rad)")
         axes = self.task_axes
@@ -363,7 +363,7 @@ class GainsConfig:
                 0 <= value <= MAX_GAIN,
                 f"{path}.{name}",
                 value,
-                f"must be >= 0 and <= {MAX_GAIN:g}",
+                f"must be finite and >= 0, at most {MAX_GAIN:g}",
             )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
@@ -406,7 +406,7 @@ class ControllerConfig:
             0 <= self.damping <= MAX_LENGTH,
             f"{path}.damping",
             self.damping,
-            f"must be >= 0 and <= {MAX_LENGTH:g} [m]",
+            f"must be finite and >= 0, at most {MAX_LENGTH:g} [m]",
         )
         _require(
             0 < self.tanh_epsilon <= MAX_FREQUENCY,
@@ -1057,7 +1057,7 @@ def plain_value(value: Any, path: str, depth: int = 0) -> Any:
     if depth > MAX_YAML_DEPTH:
         raise ScenarioError(
             f"{path}: lists and mappings nested more than {MAX_YAML_DEPTH} levels deep are not "
-            "allowed; a scenario's fields nest a few levels"
+            f"allowed; at most {MAX_YAML_DEPTH} (the schema's fields nest a few)"
         )
     if isinstance(value, np.ndarray | np.generic):
         value = value.tolist()  # (a numpy scalar's tolist() is its Python value)
@@ -1229,7 +1229,10 @@ def read_typed_yaml(
         raise ValueError("give exactly one of filename or data")
     label = str(filename) if filename is not None else kind
     if filename is not None:
-        found = scenario_file(filename)
+        try:
+            found = scenario_file(filename)
+        except OSError as e:  # a name too long, a folder that cannot be searched...
+            raise ScenarioError(f"{one_line(label, 200)}: cannot be read ({e.strerror})") from None
         if found is None:
             names = ", ".join(bundled_names("sweep" if kind == "sweep" else ""))
             raise ScenarioError(
@@ -1263,6 +1266,8 @@ def read_typed_yaml(
     return loaded, base_dir
 
 
+# Longest field path an override may name (the schema's are a few tens of characters).
+MAX_FIELD_CHARS = 200
 _INDEXED = re.compile(r"(?P<path>[^\[\]]+)\[(?P<index>\d+)\]")
 _PATH = re.compile(r"[A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*")
 
@@ -1285,6 +1290,13 @@ def _set_dotted(raw: dict[str, Any], dotted: str, value: Any, schema: Any = None
     or the default, gives them); a single number given to a list field of numbers sets every
     entry. ``schema`` (the dataclass the data is for) supplies the defaults and field types.
     """
+    if len(dotted) > MAX_FIELD_CHARS:
+        raise ScenarioError(
+            not_allowed(
+                "field", dotted, f"a field path of at most {MAX_FIELD_CHARS} characters, e.g. "
+                "actuator.u_max[1]",
+            )
+        )  # fmt: skip
     match = _INDEXED.fullmatch(dotted)
     path = match["path"] if match else dotted
     keys = path.split(".")
