@@ -286,7 +286,7 @@ def _touch_figures(args: argparse.Namespace) -> int:
     """Figs. 6 and 7 from the Touch scenarios (run now, or read with --from)."""
     from satfault_drake.plotting import fig_touch_experiment, scenario_caption
 
-    out = Path(args.out)
+    out = _figures_folder(args.out)
     targets = _refuse_existing([out / name for name in TOUCH_FIGURE_RUNS], args.force)
     figures = {}
     for fig_name, run_name in TOUCH_FIGURE_RUNS.items():
@@ -325,10 +325,17 @@ def _touch_figures(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _figures_folder(out: str) -> Path:
+    """The figures' --out folder: a symlink is refused, as for a run (never written through)."""
+    if files.resolve_output(out).is_symlink():
+        raise CliError(f"--out {one_line(out, 200)}: is a symlink; allowed: a real folder")
+    return Path(out)
+
+
 def cmd_figures(args: argparse.Namespace) -> int:
     if getattr(args, "touch", False):
         return _touch_figures(args)
-    out = Path(args.out)
+    out = _figures_folder(args.out)
     targets = _refuse_existing([out / name for name in FIGURE_FILES], args.force)
     runs: dict[str, tuple[dict[str, np.ndarray], Scenario]] = {}
     if args.from_dir is not None:

@@ -31,13 +31,15 @@ from satfault_drake import files
 from satfault_drake.cli import main
 from satfault_drake.files import BadInput
 
-SHORT = ("--set", "duration=0.05")
+SHORT = ("--set", "duration=0.02")
 
 
-def tiny_scenario(folder: Path, name: str = "tiny", source: str = "ideal") -> Path:
-    """A bundled scenario cut to 0.05 s, as a file ``folder/NAME.yaml``."""
+def tiny_scenario(
+    folder: Path, name: str = "tiny", source: str = "fig3_proposed_sat_fault", duration=0.02
+) -> Path:
+    """A bundled scenario cut short, as a file ``folder/NAME.yaml``."""
     text = (DIAGRAMS / f"{source}.yaml").read_text()
-    text = re.sub(r"(?m)^duration:.*$", "duration: 0.05", text)
+    text = re.sub(r"(?m)^duration:.*$", f"duration: {duration}", text)
     text = re.sub(r"(?m)^name:.*$", f"name: {name}", text)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
@@ -77,7 +79,7 @@ def template(tmp_path_factory):
     scenarios = work / "scenarios"
     tiny_scenario(scenarios)
     for name in ("fig1_law6_saturation", "fig3_proposed_sat_fault", "ideal"):
-        tiny_scenario(scenarios, name, name)
+        tiny_scenario(scenarios, name, name, 0.01)
         assert (
             main(["run", str(scenarios / f"{name}.yaml"), "--out", str(work / "runs" / name)]) == 0
         )
@@ -105,9 +107,17 @@ def sandbox(template, tmp_path, monkeypatch):
 
 @pytest.fixture
 def quick_tools(monkeypatch):
-    """The bench, identify and the sweep's worker pool replaced by quick stand-ins: their own
-    work is tested elsewhere; here only where their output goes."""
-    from satfault_drake import bench, identify
+    """The bench, identify, the figures' drawing and the sweep's worker pool replaced by quick
+    stand-ins: their own work is tested elsewhere; here only where their output goes."""
+    from matplotlib.figure import Figure
+
+    from satfault_drake import bench, cli, identify, plotting
+
+    def small(*args, **kwargs):
+        return Figure(figsize=(1, 1))
+
+    monkeypatch.setattr(cli, "_paper_figures", lambda runs: {n: small() for n in cli.FIGURE_FILES})
+    monkeypatch.setattr(plotting, "fig_quick_look", small)
     from satfault_drake.sweep import executors
     from satfault_drake.sweep import run as sweep_run
 
@@ -175,7 +185,7 @@ def path_of(template_text: str, kind: str, suffix: str) -> str:
 COMMANDS = {
     "run": (["run", "scenarios/tiny.yaml", *SHORT, "--out={P}"], "folder", "", None),
     "sweep": (["sweep", "sweep.yaml", "--quiet", "--out={P}"], "folder", "", None),
-    "figures": (["figures", "--from", "runs", "--out={P}"], "folder", "", [0, 2, 5, 6, 9, 11]),
+    "figures": (["figures", "--from", "runs", "--out={P}"], "folder", "", [0, 2, 5, 6, 9, 11, 12]),
     "plot": (["plot", "run", "--out={P}"], "file", ".png", None),
     "animate": (["animate", "run", "--out={P}"], "file", ".html", [0, 1, 2, 3, 5, 6, 11, 15]),
     "diagram": (["diagram", "scenarios/tiny.yaml", "--out={P}"], "file", ".svg", None),
@@ -245,6 +255,8 @@ def test_every_output_path_is_written_inside_itself_or_refused_in_one_line(
         if subset is not None and k not in subset:
             continue
         path = path_of(case, kind, suffix)
+        if command == "figures" and "{E}" in case and "precious" not in case:
+            refused = False  # an existing folder without figures: they are written into it
         if kind == "dir":  # --golden-dir: a folder that must exist, where the goldens go
             if path in (".", "..", "/"):
                 continue  # the working folder, its parent, the root: existing folders, not ours
