@@ -112,15 +112,15 @@ def quick_tools(monkeypatch):
     from matplotlib.figure import Figure
 
     from satfault_drake import bench, cli, identify, plotting
+    from satfault_drake.sweep import executors, heatmap
+    from satfault_drake.sweep import run as sweep_run
 
     def small(*args, **kwargs):
         return Figure(figsize=(1, 1))
 
     monkeypatch.setattr(cli, "_paper_figures", lambda runs: {n: small() for n in cli.FIGURE_FILES})
     monkeypatch.setattr(plotting, "fig_quick_look", small)
-    from satfault_drake.sweep import executors
-    from satfault_drake.sweep import run as sweep_run
-
+    monkeypatch.setattr(heatmap, "plot_heatmap", small)
     monkeypatch.setattr(bench, "run_bench", lambda *a, **k: {"rows": [], "targets": []})
     monkeypatch.setattr(bench, "format_table", lambda report: "table")
     fake = types.SimpleNamespace(
@@ -412,7 +412,7 @@ def test_safe_name_keeps_ordinary_names_and_makes_others_one_name():
 
 
 @pytest.mark.parametrize("length", [236, 255])
-def test_a_long_legal_out_name_is_written(length, sandbox, capsys):
+def test_a_long_legal_out_name_is_written(length, sandbox, quick_tools, capsys):
     name = "r" * length
     assert main(["run", "scenarios/tiny.yaml", *SHORT, "--out", name]) == 0, capsys.readouterr()
     assert (sandbox / "work" / name / "summary.json").is_file()
