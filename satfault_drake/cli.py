@@ -128,7 +128,11 @@ def _write_run_folder(result: RunResult, out: Path, force: bool, inputs: list[Pa
     written there while this one ran); returns the folder written, resolved."""
     from satfault_drake.simulate import write_run
 
-    resolved = check_output_folder(out, force, inputs=inputs)
+    try:
+        resolved = check_output_folder(out, force, inputs=inputs)
+    except BadInput as e:  # it was allowed before the run: it changed while the run ran
+        why = "it changed while this run ran; this run is not written"
+        raise CliError(f"{one_line(e)} ({why})") from None
     try:
         write_run(result, resolved, force=force)
     except FileExistsError:  # filled in the instant between the check and the rename

@@ -234,9 +234,7 @@ def check_output_file(
     resolved = resolve_output(path, option)
     shown = one_line(path, 200)
     if suffixes and resolved.suffix.lower() not in suffixes:
-        raise BadInput(
-            f"{option} {shown}: is not allowed; a file name ending in {' or '.join(suffixes)}"
-        )
+        raise BadInput(f"{option} {shown}: expected a file name ending in {' or '.join(suffixes)}")
     if resolved.is_dir() and not resolved.is_symlink():
         raise BadInput(f"{option} {shown}: is a folder, expected a file name")
     if os.path.lexists(resolved) and not force:

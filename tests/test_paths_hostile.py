@@ -557,7 +557,7 @@ def test_a_run_written_there_meanwhile_is_kept_and_the_cli_says_force(sandbox, c
     monkeypatch.setattr(simulate, "run_simulation", with_a_rival)
     assert main(["run", "scenarios/tiny.yaml", *SHORT, "--out", "out"]) == 2
     err = capsys.readouterr().err
-    assert_one_line_error(err, "--out out", "--force")
+    assert_one_line_error(err, "--out out", "--force", "changed while this run ran")
     assert "force=True" not in err
     assert tree(other) == tree(sandbox / "work" / "run")  # the other run, untouched
 
