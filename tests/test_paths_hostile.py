@@ -76,6 +76,7 @@ def template(tmp_path_factory):
     (work / "dangling").symlink_to("nowhere/at/all")
     (work / "dangling_dir").symlink_to("no_such_folder", target_is_directory=True)
     (work / "loop").symlink_to("loop")
+    (work / "filelink").symlink_to("precious.txt")
     scenarios = work / "scenarios"
     tiny_scenario(scenarios)
     for name in ("fig1_law6_saturation", "fig3_proposed_sat_fault", "ideal"):
@@ -163,6 +164,8 @@ CASES = [
     (".", True),
     ("/", True),
     ("precious.txt/{N}", True),
+    ("filelink", True),
+    ("filelink/{N}", True),
     ("USERDIR/sub/../../nt/../{E}", True),
 ]
 
