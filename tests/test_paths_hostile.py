@@ -13,6 +13,7 @@ process only where one is killed.
 from __future__ import annotations
 
 import importlib
+import io
 import os
 import re
 import shutil
@@ -24,7 +25,7 @@ import types
 from pathlib import Path
 
 import pytest
-from conftest import DIAGRAMS, assert_one_line_error
+from conftest import DIAGRAMS, assert_one_line_error, satfault
 from test_sweep_hostile import tree
 
 from satfault_drake import files
@@ -275,6 +276,70 @@ def test_every_output_path_is_written_inside_itself_or_refused_in_one_line(
         shutil.copytree(template, sandbox, symlinks=True)
         os.chdir(sandbox / "work")  # the working folder made again
     assert failures == []
+
+
+HOSTILE_INPUTS = [
+    "nt/../run",
+    "loop",
+    "loop/x",
+    "dangling",
+    "dangling_dir/x",
+    "filelink",
+    "link_dir",
+    "a" * 256,
+    "d/" * 2100,
+    "new\nline",
+    "bad\udcff",
+    "-lead",
+]
+# Every input path argument, with its output sent to outs/ (the only place allowed to change).
+INPUT_COMMANDS = {
+    "run": ["run", "{P}", *SHORT, "--out", "outs/r"],
+    "plot": ["plot", "{P}", "--out", "outs/p.png"],
+    "animate": ["animate", "{P}", "--out", "outs/a.html"],
+    "diagram": ["diagram", "{P}", "--out", "outs/d.svg"],
+    "identify": ["identify", "{P}", "--out", "outs/i.json"],
+    "identify --scenario": ["identify", "run/log.npz", "--scenario", "{P}", "--out", "outs/i.json"],
+    "sweep": ["sweep", "{P}", "--quiet", "--out", "outs/s"],
+    "figures --from": ["figures", "--from", "{P}", "--out", "outs/f"],
+    "golden --diagrams": ["golden", "tiny", "--diagrams", "{P}", "--golden-dir", "gold"],
+    "bench": ["bench", "{P}", "--no-scipy", "--out", "outs/b.json"],
+    "compare": ["compare", "{P}", "run"],
+}
+
+
+@pytest.mark.parametrize("command", list(INPUT_COMMANDS))
+def test_every_input_path_is_read_or_refused_in_one_line(command, sandbox, capsys, monkeypatch):
+    failures = []
+    for path in HOSTILE_INPUTS:
+        argv = [a.replace("{P}", path) for a in INPUT_COMMANDS[command]]
+        before = tree(sandbox)
+        # stderr as Python's own (errors="backslashreplace"), for the bytes that are not UTF-8
+        stderr = io.TextIOWrapper(io.BytesIO(), "utf-8", errors="backslashreplace")
+        monkeypatch.setattr(sys, "stderr", stderr)
+        try:
+            code = main(argv)
+        except Exception as e:
+            failures.append(f"{path!r}: raised {type(e).__name__}: {e}")
+            continue
+        stderr.flush()
+        err = stderr.buffer.getvalue().decode("utf-8")
+        capsys.readouterr()
+        moved = [k for k in changes(before, tree(sandbox)) if not k.startswith("work/outs")]
+        if moved:
+            failures.append(f"{path!r}: changed {moved[:3]}")
+        lines = err.strip().splitlines()
+        if code != 2 or len(lines) != 1 or not lines[0].startswith("satfault: error: "):
+            failures.append(f"{path!r}: exit {code}, {err[-300:]!r}")
+    assert failures == []
+
+
+def test_bytes_that_are_not_utf8_in_a_real_process_are_one_line(sandbox):
+    before = tree(sandbox)
+    proc = satfault("run", "scenarios/tiny.yaml", "--out", "bad\udcff", cwd=sandbox / "work")
+    assert proc.returncode == 2  # the argument as the bytes b"bad\xff"
+    assert_one_line_error(proc.stderr, "--out 'bad\\udcff'", "not UTF-8")
+    assert tree(sandbox) == before
 
 
 @pytest.mark.parametrize(
