@@ -42,7 +42,6 @@ from satfault_drake.files import (
     scenario_file,
     signals_as_interrupt,
     write_all_atomic,
-    write_atomic,
 )
 
 if TYPE_CHECKING:
@@ -158,6 +157,18 @@ def _refuse_existing(
         verb = "exists" if len(existing) == 1 else "exist"
         raise CliError(f"{option}: {names} already {verb}; use --force to replace")
     return resolved
+
+
+def _write_outputs(contents: dict[Path, files.Content], force: bool) -> None:
+    """The output files written at once; without ``force`` a file made there while the
+    command worked is kept, and named in the command's words."""
+    try:
+        write_all_atomic(contents, replace=force)
+    except FileExistsError as e:
+        raise CliError(
+            f"--out: {one_line(e.filename, 200)} was made while this command ran; allowed: "
+            "another --out, or --force to replace it (nothing was written)"
+        ) from None
 
 
 # The signals of the log format the figures draw.
@@ -323,7 +334,7 @@ def _touch_figures(args: argparse.Namespace) -> int:
             log, scenario.actuator.u_max, f"Fig. {number} (simulated): {scenario_caption(scenario)}"
         )
     pngs = {t: _png_writer(figures[t.name]) for t in targets}
-    write_all_atomic(pngs, replace=args.force)
+    _write_outputs(pngs, args.force)
     for name in TOUCH_FIGURE_RUNS:
         print(out / name)
     return EXIT_OK
@@ -380,7 +391,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
                 write_run(result, saves[scenario.name], force=args.force)
             runs[key] = (result.log, scenario)
     figures = _paper_figures(runs)
-    write_all_atomic({t: _png_writer(figures[t.name]) for t in targets}, replace=args.force)
+    _write_outputs({t: _png_writer(figures[t.name]) for t in targets}, args.force)
     for name in FIGURE_FILES:
         print(out / name)
     return EXIT_OK
@@ -411,7 +422,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             f"{run_dir}: its log does not fit its scenario.yaml ({type(e).__name__}: "
             f"{one_line(e, 120)})"
         ) from None
-    write_all_atomic({target: lambda f: fig.savefig(f, format=fmt, dpi=120)}, replace=args.force)
+    _write_outputs({target: lambda f: fig.savefig(f, format=fmt, dpi=120)}, args.force)
     print(out)
     return EXIT_OK
 
@@ -431,7 +442,7 @@ def cmd_diagram(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)  # the input first: a missing file is its error
     dot_program()  # then, before building anything, a missing graphviz
     svg = render_svg(block_diagram_dot(scenario))
-    write_all_atomic({target: lambda f: f.write(svg)}, replace=args.force)
+    _write_outputs({target: lambda f: f.write(svg)}, args.force)
     print(out)
     return EXIT_OK
 
@@ -1008,7 +1019,7 @@ def _bench_arms(args: argparse.Namespace) -> int:
 
     rows = bench.arm_cost_table(bundled_dir(), overrides=overrides, progress=progress)
     report = json.dumps({"arms": rows, "overrides": overrides}, indent=2) + "\n"
-    write_atomic(target, report, replace=args.force)
+    _write_outputs({target: report}, args.force)
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
 

@@ -630,6 +630,24 @@ def test_a_run_written_there_meanwhile_is_kept_and_the_cli_says_force(sandbox, c
     assert tree(other) == tree(sandbox / "work" / "run")  # the other run, untouched
 
 
+def test_a_file_made_while_plot_drew_is_kept_and_named(sandbox, capsys, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from satfault_drake import plotting
+
+    mine = sandbox / "work" / "look.png"
+
+    def draw_while_another_writes(*args, **kwargs):
+        mine.write_text("made meanwhile\n")
+        return Figure(figsize=(1, 1))
+
+    monkeypatch.setattr(plotting, "fig_quick_look", draw_while_another_writes)
+    assert main(["plot", "run", "--out", "look.png"]) == 2
+    assert_one_line_error(capsys.readouterr().err, "look.png", "made while", "--force")
+    assert mine.read_text() == "made meanwhile\n"
+    assert hidden_leftovers(sandbox) == []
+
+
 def test_a_folder_filled_at_the_rename_instant_is_never_replaced_without_force(tmp_path):
     out = tmp_path / "out"
     with pytest.raises(FileExistsError), files.atomic_folder(out, replace=False) as tmp:
