@@ -45,7 +45,6 @@ from satfault_drake.files import (
     scenario_file,
     signals_as_interrupt,
     write_all_atomic,
-    write_atomic,
 )
 
 if TYPE_CHECKING:
@@ -171,7 +170,11 @@ def _write_run_folder(result: RunResult, out: Path, force: bool, inputs: list[Pa
     written there while this one ran); returns the folder written, resolved."""
     from satfault_drake.simulate import write_run
 
-    resolved = check_output_folder(out, force, inputs=inputs)
+    try:
+        resolved = check_output_folder(out, force, inputs=inputs)
+    except BadInput as e:  # it was allowed before the run: it changed while the run ran
+        why = "it changed while this run ran; this run is not written"
+        raise CliError(f"{one_line(e)} ({why})") from None
     try:
         write_run(result, resolved, force=force)
     except FileExistsError:  # filled in the instant between the check and the rename
@@ -197,6 +200,18 @@ def _refuse_existing(
         verb = "exists" if len(existing) == 1 else "exist"
         raise CliError(f"{option}: {names} already {verb}; use --force to replace")
     return resolved
+
+
+def _write_outputs(contents: dict[Path, files.Content], force: bool) -> None:
+    """The output files written at once; without ``force`` a file made there while the
+    command worked is kept, and named in the command's words."""
+    try:
+        write_all_atomic(contents, replace=force)
+    except FileExistsError as e:
+        raise CliError(
+            f"--out: {one_line(e.filename, 200)} was made while this command ran; allowed: "
+            "another --out, or --force to replace it (nothing was written)"
+        ) from None
 
 
 # The signals of the log format the figures draw.
@@ -355,7 +370,7 @@ def _touch_figures(args: argparse.Namespace) -> int:
     """Figs. 6 and 7 from the Touch scenarios (run now, or read with --from)."""
     from satfault_drake.plotting import fig_touch_experiment, scenario_caption
 
-    out = Path(args.out)
+    out = _figures_folder(args.out)
     targets = _refuse_existing([out / name for name in TOUCH_FIGURE_RUNS], args.force)
     figures = {}
     for fig_name, run_name in TOUCH_FIGURE_RUNS.items():
@@ -388,16 +403,23 @@ def _touch_figures(args: argparse.Namespace) -> int:
             log, scenario.actuator.u_max, f"Fig. {number} (simulated): {scenario_caption(scenario)}"
         )
     pngs = {t: _png_writer(figures[t.name]) for t in targets}
-    write_all_atomic(pngs, replace=args.force)
+    _write_outputs(pngs, args.force)
     for name in TOUCH_FIGURE_RUNS:
         print(out / name)
     return EXIT_OK
 
 
+def _figures_folder(out: str) -> Path:
+    """The figures' --out folder: a symlink is refused, as for a run (never written through)."""
+    if files.resolve_output(out).is_symlink():
+        raise CliError(f"--out {one_line(out, 200)}: is a symlink; allowed: a real folder")
+    return Path(out)
+
+
 def cmd_figures(args: argparse.Namespace) -> int:
     if getattr(args, "touch", False):
         return _touch_figures(args)
-    out = Path(args.out)
+    out = _figures_folder(args.out)
     targets = _refuse_existing([out / name for name in FIGURE_FILES], args.force)
     runs: dict[str, tuple[dict[str, np.ndarray], Scenario]] = {}
     if args.from_dir is not None:
@@ -438,7 +460,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
                 write_run(result, saves[scenario.name], force=args.force)
             runs[key] = (result.log, scenario)
     figures = _paper_figures(runs)
-    write_all_atomic({t: _png_writer(figures[t.name]) for t in targets}, replace=args.force)
+    _write_outputs({t: _png_writer(figures[t.name]) for t in targets}, args.force)
     for name in FIGURE_FILES:
         print(out / name)
     return EXIT_OK
@@ -469,7 +491,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             f"{run_dir}: its log does not fit its scenario.yaml ({type(e).__name__}: "
             f"{one_line(e, 120)})"
         ) from None
-    write_all_atomic({target: lambda f: fig.savefig(f, format=fmt, dpi=120)}, replace=args.force)
+    _write_outputs({target: lambda f: fig.savefig(f, format=fmt, dpi=120)}, args.force)
     print(out)
     return EXIT_OK
 
@@ -489,7 +511,7 @@ def cmd_diagram(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)  # the input first: a missing file is its error
     dot_program()  # then, before building anything, a missing graphviz
     svg = render_svg(block_diagram_dot(scenario))
-    write_all_atomic({target: lambda f: f.write(svg)}, replace=args.force)
+    _write_outputs({target: lambda f: f.write(svg)}, args.force)
     print(out)
     return EXIT_OK
 
@@ -1308,7 +1330,7 @@ def _bench_arms(args: argparse.Namespace) -> int:
     rows = bench.arm_cost_table(bundled_dir(), overrides=overrides, progress=progress)
     report = {"arms": rows, "overrides": overrides, "machine": bench.machine(),
               "command": _command_line()}  # fmt: skip
-    write_atomic(target, json.dumps(report, indent=2) + "\n", replace=args.force)
+    _write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
 

@@ -13,6 +13,7 @@ process only where one is killed.
 from __future__ import annotations
 
 import importlib
+import io
 import os
 import re
 import shutil
@@ -24,20 +25,22 @@ import types
 from pathlib import Path
 
 import pytest
-from conftest import DIAGRAMS, assert_one_line_error
+from conftest import DIAGRAMS, assert_one_line_error, satfault
 from test_sweep_hostile import tree
 
 from satfault_drake import files
 from satfault_drake.cli import main
 from satfault_drake.files import BadInput
 
-SHORT = ("--set", "duration=0.05")
+SHORT = ("--set", "duration=0.02")
 
 
-def tiny_scenario(folder: Path, name: str = "tiny", source: str = "ideal") -> Path:
-    """A bundled scenario cut to 0.05 s, as a file ``folder/NAME.yaml``."""
+def tiny_scenario(
+    folder: Path, name: str = "tiny", source: str = "fig3_proposed_sat_fault", duration=0.02
+) -> Path:
+    """A bundled scenario cut short, as a file ``folder/NAME.yaml``."""
     text = (DIAGRAMS / f"{source}.yaml").read_text()
-    text = re.sub(r"(?m)^duration:.*$", "duration: 0.05", text)
+    text = re.sub(r"(?m)^duration:.*$", f"duration: {duration}", text)
     text = re.sub(r"(?m)^name:.*$", f"name: {name}", text)
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / f"{name}.yaml"
@@ -74,10 +77,11 @@ def template(tmp_path_factory):
     (work / "dangling").symlink_to("nowhere/at/all")
     (work / "dangling_dir").symlink_to("no_such_folder", target_is_directory=True)
     (work / "loop").symlink_to("loop")
+    (work / "filelink").symlink_to("precious.txt")
     scenarios = work / "scenarios"
     tiny_scenario(scenarios)
     for name in ("fig1_law6_saturation", "fig3_proposed_sat_fault", "ideal"):
-        tiny_scenario(scenarios, name, name)
+        tiny_scenario(scenarios, name, name, 0.01)
         assert (
             main(["run", str(scenarios / f"{name}.yaml"), "--out", str(work / "runs" / name)]) == 0
         )
@@ -105,12 +109,20 @@ def sandbox(template, tmp_path, monkeypatch):
 
 @pytest.fixture
 def quick_tools(monkeypatch):
-    """The bench, identify and the sweep's worker pool replaced by quick stand-ins: their own
-    work is tested elsewhere; here only where their output goes."""
-    from satfault_drake import bench, identify
-    from satfault_drake.sweep import executors
+    """The bench, identify, the figures' drawing and the sweep's worker pool replaced by quick
+    stand-ins: their own work is tested elsewhere; here only where their output goes."""
+    from matplotlib.figure import Figure
+
+    from satfault_drake import bench, cli, identify, plotting
+    from satfault_drake.sweep import executors, heatmap
     from satfault_drake.sweep import run as sweep_run
 
+    def small(*args, **kwargs):
+        return Figure(figsize=(1, 1))
+
+    monkeypatch.setattr(cli, "_paper_figures", lambda runs: {n: small() for n in cli.FIGURE_FILES})
+    monkeypatch.setattr(plotting, "fig_quick_look", small)
+    monkeypatch.setattr(heatmap, "plot_heatmap", small)
     monkeypatch.setattr(bench, "run_bench", lambda *a, **k: {"rows": [], "targets": []})
     monkeypatch.setattr(bench, "format_table", lambda report: "table")
     fake = types.SimpleNamespace(
@@ -153,6 +165,8 @@ CASES = [
     (".", True),
     ("/", True),
     ("precious.txt/{N}", True),
+    ("filelink", True),
+    ("filelink/{N}", True),
     ("USERDIR/sub/../../nt/../{E}", True),
 ]
 
@@ -175,7 +189,7 @@ def path_of(template_text: str, kind: str, suffix: str) -> str:
 COMMANDS = {
     "run": (["run", "scenarios/tiny.yaml", *SHORT, "--out={P}"], "folder", "", None),
     "sweep": (["sweep", "sweep.yaml", "--quiet", "--out={P}"], "folder", "", None),
-    "figures": (["figures", "--from", "runs", "--out={P}"], "folder", "", [0, 2, 5, 6, 9, 11]),
+    "figures": (["figures", "--from", "runs", "--out={P}"], "folder", "", [0, 2, 5, 6, 9, 11, 12]),
     "plot": (["plot", "run", "--out={P}"], "file", ".png", None),
     "animate": (["animate", "run", "--out={P}"], "file", ".html", [0, 1, 2, 3, 5, 6, 11, 15]),
     "diagram": (["diagram", "scenarios/tiny.yaml", "--out={P}"], "file", ".svg", None),
@@ -245,6 +259,8 @@ def test_every_output_path_is_written_inside_itself_or_refused_in_one_line(
         if subset is not None and k not in subset:
             continue
         path = path_of(case, kind, suffix)
+        if command == "figures" and "{E}" in case and "precious" not in case:
+            refused = False  # an existing folder without figures: they are written into it
         if kind == "dir":  # --golden-dir: a folder that must exist, where the goldens go
             if path in (".", "..", "/"):
                 continue  # the working folder, its parent, the root: existing folders, not ours
@@ -260,6 +276,70 @@ def test_every_output_path_is_written_inside_itself_or_refused_in_one_line(
         shutil.copytree(template, sandbox, symlinks=True)
         os.chdir(sandbox / "work")  # the working folder made again
     assert failures == []
+
+
+HOSTILE_INPUTS = [
+    "nt/../run",
+    "loop",
+    "loop/x",
+    "dangling",
+    "dangling_dir/x",
+    "filelink",
+    "link_dir",
+    "a" * 256,
+    "d/" * 2100,
+    "new\nline",
+    "bad\udcff",
+    "-lead",
+]
+# Every input path argument, with its output sent to outs/ (the only place allowed to change).
+INPUT_COMMANDS = {
+    "run": ["run", "{P}", *SHORT, "--out", "outs/r"],
+    "plot": ["plot", "{P}", "--out", "outs/p.png"],
+    "animate": ["animate", "{P}", "--out", "outs/a.html"],
+    "diagram": ["diagram", "{P}", "--out", "outs/d.svg"],
+    "identify": ["identify", "{P}", "--out", "outs/i.json"],
+    "identify --scenario": ["identify", "run/log.npz", "--scenario", "{P}", "--out", "outs/i.json"],
+    "sweep": ["sweep", "{P}", "--quiet", "--out", "outs/s"],
+    "figures --from": ["figures", "--from", "{P}", "--out", "outs/f"],
+    "golden --diagrams": ["golden", "tiny", "--diagrams", "{P}", "--golden-dir", "gold"],
+    "bench": ["bench", "{P}", "--no-scipy", "--out", "outs/b.json"],
+    "compare": ["compare", "{P}", "run"],
+}
+
+
+@pytest.mark.parametrize("command", list(INPUT_COMMANDS))
+def test_every_input_path_is_read_or_refused_in_one_line(command, sandbox, capsys, monkeypatch):
+    failures = []
+    for path in HOSTILE_INPUTS:
+        argv = [a.replace("{P}", path) for a in INPUT_COMMANDS[command]]
+        before = tree(sandbox)
+        # stderr as Python's own (errors="backslashreplace"), for the bytes that are not UTF-8
+        stderr = io.TextIOWrapper(io.BytesIO(), "utf-8", errors="backslashreplace")
+        monkeypatch.setattr(sys, "stderr", stderr)
+        try:
+            code = main(argv)
+        except Exception as e:
+            failures.append(f"{path!r}: raised {type(e).__name__}: {e}")
+            continue
+        stderr.flush()
+        err = stderr.buffer.getvalue().decode("utf-8")
+        capsys.readouterr()
+        moved = [k for k in changes(before, tree(sandbox)) if not k.startswith("work/outs")]
+        if moved:
+            failures.append(f"{path!r}: changed {moved[:3]}")
+        lines = err.strip().splitlines()
+        if code != 2 or len(lines) != 1 or not lines[0].startswith("satfault: error: "):
+            failures.append(f"{path!r}: exit {code}, {err[-300:]!r}")
+    assert failures == []
+
+
+def test_bytes_that_are_not_utf8_in_a_real_process_are_one_line(sandbox):
+    before = tree(sandbox)
+    proc = satfault("run", "scenarios/tiny.yaml", "--out", "bad\udcff", cwd=sandbox / "work")
+    assert proc.returncode == 2  # the argument as the bytes b"bad\xff"
+    assert_one_line_error(proc.stderr, "--out 'bad\\udcff'", "not UTF-8")
+    assert tree(sandbox) == before
 
 
 @pytest.mark.parametrize(
@@ -400,7 +480,7 @@ def test_safe_name_keeps_ordinary_names_and_makes_others_one_name():
 
 
 @pytest.mark.parametrize("length", [236, 255])
-def test_a_long_legal_out_name_is_written(length, sandbox, capsys):
+def test_a_long_legal_out_name_is_written(length, sandbox, quick_tools, capsys):
     name = "r" * length
     assert main(["run", "scenarios/tiny.yaml", *SHORT, "--out", name]) == 0, capsys.readouterr()
     assert (sandbox / "work" / name / "summary.json").is_file()
@@ -545,9 +625,27 @@ def test_a_run_written_there_meanwhile_is_kept_and_the_cli_says_force(sandbox, c
     monkeypatch.setattr(simulate, "run_simulation", with_a_rival)
     assert main(["run", "scenarios/tiny.yaml", *SHORT, "--out", "out"]) == 2
     err = capsys.readouterr().err
-    assert_one_line_error(err, "--out out", "--force")
+    assert_one_line_error(err, "--out out", "--force", "changed while this run ran")
     assert "force=True" not in err
     assert tree(other) == tree(sandbox / "work" / "run")  # the other run, untouched
+
+
+def test_a_file_made_while_plot_drew_is_kept_and_named(sandbox, capsys, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from satfault_drake import plotting
+
+    mine = sandbox / "work" / "look.png"
+
+    def draw_while_another_writes(*args, **kwargs):
+        mine.write_text("made meanwhile\n")
+        return Figure(figsize=(1, 1))
+
+    monkeypatch.setattr(plotting, "fig_quick_look", draw_while_another_writes)
+    assert main(["plot", "run", "--out", "look.png"]) == 2
+    assert_one_line_error(capsys.readouterr().err, "look.png", "made while", "--force")
+    assert mine.read_text() == "made meanwhile\n"
+    assert hidden_leftovers(sandbox) == []
 
 
 def test_a_folder_filled_at_the_rename_instant_is_never_replaced_without_force(tmp_path):
