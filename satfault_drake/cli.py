@@ -1289,14 +1289,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def _bench_realtime(args: argparse.Namespace) -> int:
     """satfault bench --realtime: the two-process 1 kHz run per backend (device/bench.py)."""
+    from satfault_drake import bench
     from satfault_drake.device import bench as realtime
 
     if args.scenarios or args.full or args.arms:
         raise CliError("--realtime: not allowed with scenarios, --full or --arms")
-    out = Path(args.out)
+    out = Path(args.out) if args.out else _default_out_file("bench-realtime")
     if out.suffix != ".json":
         raise CliError(f"--out {out}: is not allowed; a .json file")
-    _refuse_existing([out], args.force)
+    (target,) = _refuse_existing([out], args.force)
     duration = float(parse_set(args.set).get("duration", realtime.REALTIME_DURATION))
     if not 0 < duration <= 600:
         raise CliError(f"--set duration={duration:g}: is not allowed; in (0, 600] s")
@@ -1305,8 +1306,9 @@ def _bench_realtime(args: argparse.Namespace) -> int:
         print(f"satfault bench: {message}", file=sys.stderr, flush=True)
 
     rows = realtime.realtime_rows(duration=duration, progress=progress)
-    report = {"realtime": rows, "targets": realtime.REALTIME_TARGETS}
-    write_atomic(out, json.dumps(report, indent=2) + "\n")
+    report = {"realtime": rows, "targets": realtime.REALTIME_TARGETS,
+              "machine": bench.machine(), "command": _command_line()}  # fmt: skip
+    _write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(realtime.format_realtime_table(rows))
     return EXIT_OK
 
