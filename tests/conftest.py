@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import fcntl
 import functools
+import json
 import os
 import subprocess
 import sys
@@ -264,8 +265,8 @@ def assert_backends_agree(case: str, backends: tuple[str, str], duration: float)
 class _Progress:
     """A progress line with an estimate of the time left, every PERIOD_S on the controller.
 
-    The estimate is linear in the tests done; the slowest tests run first, so it errs long at
-    the start and shortens as the run goes on.
+    The estimate is what is left of the last measured whole run's time, then, past it, linear
+    in the tests done.
     """
 
     PERIOD_S = 30.0
@@ -276,6 +277,10 @@ class _Progress:
         self.done = 0
         self.start = time.monotonic()
         self.last = self.start
+        try:
+            self.prior_s = float(json.loads((ROOT / "docs/bench/suite.json").read_text())["wall_s"])
+        except (OSError, ValueError, KeyError, TypeError):
+            self.prior_s = 0.0
 
     def pytest_collection_finish(self, session) -> None:
         self.total = max(self.total, len(session.items))
@@ -294,7 +299,12 @@ class _Progress:
             return
         self.last = now
         elapsed = now - self.start
+        # The slowest tests run first, so the count done says little early on: until the last
+        # measured whole run's time (docs/bench/suite.json) is spent, what is left of it is
+        # the estimate; past it, the rate so far.
         left = elapsed / self.done * max(self.total - self.done, 0)
+        if self.prior_s and elapsed < self.prior_s:
+            left = self.prior_s - elapsed
         reporter.write(  # on a line of its own, between the dots of -q
             f"\nprogress: {self.done} of {self.total} tests in {elapsed:.0f} s; "
             f"about {left / 60:.1f} min left\n"
