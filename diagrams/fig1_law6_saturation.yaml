@@ -24,9 +24,6 @@ controller:
     K_xi: [3.0, 3.0]
     lam: [20.0, 20.0]
     Gamma: [10.0, 10.0, 10.0, 10.0]   # not given by the paper (PAPER.md 3)
-    Gamma_delta: [1.0, 1.0]           # not given by the paper (PAPER.md 3)
-    K: 100.0
-    K_delta: 100.0
   qr_ddot: exact             # exact d/dt q̇r (PAPER.md 4.1)
   sign_function: sgn         # the paper's sgn(s) (PAPER.md 4.5)
   tanh_epsilon: 0.01

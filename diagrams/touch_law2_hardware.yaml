@@ -59,13 +59,8 @@ controller:
   gains:
     K_s: [0.1, 0.03, 0.03]
     K_J: [10.0, 10.0, 10.0]
-    K_P: [1.0, 1.0, 1.0]
-    K_xi: [3.0, 3.0, 3.0]
     lam: [1.0, 1.0, 1.0]
     Gamma: [1.0e-9, 1.0e-9, 1.0e-9, 1.0e-9, 1.0e-9, 0.001, 0.001]
-    Gamma_delta: [1000.0, 1000.0, 1000.0]
-    K: 1000.0
-    K_delta: 1000.0
   qr_ddot: exact
   sign_function: sgn
   tanh_epsilon: 0.01

@@ -29,13 +29,8 @@ controller:
   gains:
     K_s: [5.0, 5.0]
     K_J: [2.0, 2.0]
-    K_P: [1.0, 1.0]
-    K_xi: [3.0, 3.0]
     lam: [20.0, 20.0]
     Gamma: [10.0, 10.0, 10.0, 10.0]
-    Gamma_delta: [1.0, 1.0]
-    K: 100.0
-    K_delta: 100.0
   qr_ddot: exact
   sign_function: sgn
   tanh_epsilon: 0.01

@@ -138,6 +138,9 @@ TARGETS = {
     "sampled_realtime_factor": (20.0, 50.0),
     "build_s": (0.5, 0.5),
 }
+# The target a row is held to besides the build time and the sampled runs' real-time factor,
+# by its law and time model.
+ROW_TARGETS = {("proposed", "continuous"): "proposed_ratio", ("aux", "continuous"): "law6_wall_s"}
 
 
 def import_seconds() -> float:
@@ -372,11 +375,12 @@ def run_bench(
 def _verdicts(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for row in rows:
-        name, law, kind = _label(row), row["law"], row["time_model"]
-        if law == "proposed" and kind == "continuous" and row.get("ratio_drake_over_scipy"):
+        name, kind = _label(row), row["time_model"]
+        target = ROW_TARGETS.get((row["law"], kind))
+        if target == "proposed_ratio" and row.get("ratio_drake_over_scipy"):
             out.append(_verdict(name, "Drake/scipy wall", row["ratio_drake_over_scipy"],
                                 "<=", TARGETS["proposed_ratio"]))  # fmt: skip
-        if law == "aux" and kind == "continuous":
+        if target == "law6_wall_s":
             out.append(_verdict(name, "wall [s]", row["drake_wall_s"], "<=",
                                 TARGETS["law6_wall_s"]))  # fmt: skip
         if kind == "sampled":

@@ -7,7 +7,8 @@ The paper's results rest on assumptions that a scenario can break without being 
   X^d(t) (found by inverse kinematics, continued from the start configuration).
 * The desired path must be reachable: a point where inverse kinematics cannot reach X^d(t)
   is reported with its time and the distance left.
-* Conditions (20)-(21) on the gains (:func:`satfault_drake.scenario.condition_warnings`).
+* The law's conditions on the gains, (12) or (20)-(21) (:attr:`satfault_drake.laws.Law.warnings`),
+  and the gains a scenario lists that its law does not read.
 
 These are warnings: the run proceeds, and its summary lists them. Out-of-range values (δ
 outside [0, 1), for one) are errors of the config classes' own checks
@@ -23,8 +24,9 @@ import dataclasses as dc
 import numpy as np
 
 from satfault_drake.files import not_allowed
+from satfault_drake.laws import Law, law_of
 from satfault_drake.robot import RobotModel
-from satfault_drake.scenario import Scenario, ScenarioError, Sizes, condition_warnings
+from satfault_drake.scenario import Scenario, ScenarioError, Sizes, load_warnings
 from satfault_drake.systems.compiled import NO_COMPILER, compiler
 from satfault_drake.systems.desired_trajectory import desired, trajectory_arrays
 
@@ -135,6 +137,19 @@ def assumption_warnings(scenario: Scenario, robot: RobotModel | None = None) -> 
     return out
 
 
-def pre_run_warnings(scenario: Scenario, robot: RobotModel | None = None) -> list[str]:
-    """Every warning about a valid scenario: conditions (20)-(21), Assumption 2, reach."""
-    return condition_warnings(scenario) + assumption_warnings(scenario, robot)
+def pre_run_warnings(
+    scenario: Scenario, robot: RobotModel | None = None, law: Law | None = None
+) -> list[str]:
+    """Every warning about a valid scenario: the gains its law does not read, the law's
+    conditions ((12), (20)-(21)), Assumption 2, reach.
+
+    Args:
+        scenario: the scenario.
+        robot: its arm (built unless given).
+        law: its :class:`~satfault_drake.laws.Law` (default: the one it names).
+
+    Returns:
+        One line per warning.
+    """
+    conditions = (law or law_of(scenario)).warnings(scenario)
+    return load_warnings(scenario) + conditions + assumption_warnings(scenario, robot)

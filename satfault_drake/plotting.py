@@ -44,11 +44,19 @@ if TYPE_CHECKING:
 
 Log = Mapping[str, np.ndarray]
 
-LAW_NAMES = {
-    "ideal": "law (2)",
-    "aux": "law (6)",
-    "proposed": "proposed law (16)",
-}
+
+def law_label(name: str) -> str:
+    """A law's name in figures (:attr:`satfault_drake.laws.Law.label`: "law (2)"), or its
+    ``controller.law`` name when it has none or cannot be resolved here."""
+    from satfault_drake.laws import resolve_law
+    from satfault_drake.scenario import ScenarioError
+
+    try:
+        return resolve_law(name).label or name
+    except ScenarioError:
+        return name
+
+
 ACTUAL_STYLE = dict(color="C0", lw=1.5)
 # Drawn on top of the actual path, so it stays visible where tracking is exact.
 DESIRED_STYLE = dict(color="k", lw=1.1, ls="--", zorder=3)
@@ -75,7 +83,7 @@ def _fmt_vec(values: Sequence[float]) -> str:
 def scenario_caption(scenario: Scenario) -> str:
     """A short caption of a scenario: its law, ū (N·m) and δ, e.g. for figure titles."""
     a = scenario.actuator
-    parts = [LAW_NAMES.get(scenario.controller.law, scenario.controller.law)]
+    parts = [law_label(scenario.controller.law)]
     if all(math.isinf(u) for u in a.u_max):
         parts.append("no saturation")
     else:
@@ -380,9 +388,7 @@ def fig_effect_sweeps(
             xs = [float(r[axis]) for r in mine]
             ys = [float(r[metric]) * 1e3 if r.get(metric) else math.nan for r in mine]
             color = f"C{laws.index(law)}"
-            label = LAW_NAMES.get(law, law) + (
-                f", {first.split('.')[-1]} = {value}" if first else ""
-            )
+            label = law_label(law) + (f", {first.split('.')[-1]} = {value}" if first else "")
             ls = ("-", "--", ":")[firsts.index(value) % 3]
             ax.plot(xs, ys, "o", ls=ls, color=color, label=label)
             for x, r in zip(xs, mine, strict=True):
@@ -472,10 +478,14 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     δ̂ is drawn against the true δ of ``scenario.actuator`` (zero before the fault's onset), Θ̂
     against the true Θ of the scenario's robot.
     """
+    from satfault_drake.laws import law_of
     from satfault_drake.robot import RobotModel
+    from satfault_drake.systems.block import Setup
 
     t = np.asarray(log["t"])
-    law = scenario.controller.law
+    law = law_of(scenario)
+    robot = RobotModel(scenario.robot)
+    has = law.signals(Setup(scenario, robot))
     fig = _new_figure(16.0, 12.0)
     ax = fig.subplot_mosaic(
         [
@@ -508,7 +518,7 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
 
     V = np.asarray(log["V"], dtype=float)
     finite_V = V[np.isfinite(V)]
-    ax["V"].set_title("Lyapunov function V" + (" (Theorem 1)" if law == "proposed" else ""))
+    ax["V"].set_title("Lyapunov function V" + law.notes.get("V", ""))
     if finite_V.size and np.all(finite_V > 0):
         ax["V"].semilogy(t, V, color="C4", lw=1.2)
         ax["V"].set_ylabel("V (log scale)")
@@ -531,18 +541,15 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     colors = _joint_colors(xi.shape[1])
     for j in range(xi.shape[1]):
         ax["xi"].plot(t, xi[:, j], color=colors[j], lw=1.0, label=f"$\\xi_{j + 1}$")
-    eq = {
-        "aux": " of the auxiliary filter (5)",
-        "proposed": " of the bumpless-transfer filter (15)",
-    }.get(law, "")
+    eq = law.notes.get("xi", "")
     ax["xi"].set_title(f"filter state $\\xi${eq}")
     ax["xi"].set_ylabel(r"$\xi$ [N·m·s]")
     ax["xi"].grid(True, alpha=0.3)
     ax["xi"].legend(fontsize=7, loc="upper right")
-    if law == "ideal":
-        _note(ax["xi"], "law (2) has no ξ (logged as 0)", "upper left")
-    elif law == "aux" and not np.any(xi):
-        _note(ax["xi"], "ξ stays 0: filter (5) holds ξ while ‖ξ‖ ≤ ν", "upper left")
+    if "xi" not in has:
+        _note(ax["xi"], f"{law.label or law.name} has no ξ (logged as 0)", "upper left")
+    elif "xi_idle" in law.notes and not np.any(xi):
+        _note(ax["xi"], law.notes["xi_idle"], "upper left")
 
     delta_hat = np.asarray(log["delta_hat"])
     onset = scenario.actuator.fault_onset
@@ -557,15 +564,15 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     ax["delta"].set_xlabel("t [s]")
     ax["delta"].grid(True, alpha=0.3)
     ax["delta"].legend(fontsize=7, loc="best", ncols=2)
-    if law != "proposed":
+    if "delta_hat" not in has:
         _note(
             ax["delta"],
-            f"{LAW_NAMES.get(law, law)} has no $\\hat\\delta$ (logged as 0)",
+            f"{law.label or law.name} has no $\\hat\\delta$ (logged as 0)",
             "upper left",
         )
 
     theta_hat = np.asarray(log["theta_hat"])
-    theta_true = RobotModel(scenario.robot).theta_true
+    theta_true = robot.theta_true
     w = theta_hat.shape[1]
     for k in range(w):
         c = f"C{k % 10}"
@@ -578,7 +585,7 @@ def fig_quick_look(log: Log, scenario: Scenario, title: str | None = None) -> Fi
     ax["theta"].legend(
         handles, labels, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False
     )
-    eq = "(19)" if law == "proposed" else "(2)"
+    eq = law.notes.get("theta", "")
     ax["theta"].set_title(f"parameter estimate $\\hat\\Theta$ {eq} against the true $\\Theta$")
     ax["theta"].set_ylabel(r"$\hat\Theta$ (SI units)")
     ax["theta"].set_xlabel("t [s]")

@@ -57,7 +57,11 @@ THETA_TRUE = np.array(
 )
 _G_OVER_L1 = GRAVITY / L1
 
-LAWS = ("ideal", "aux", "proposed")
+# The laws the reference implements, by their ``controller.law`` name, each as its ξ filter
+# (None, the auxiliary filter (5) of law (6), the bumpless-transfer filter (15) of the
+# proposed law): the state layout and the right-hand side follow from it.
+FORMS = {"ideal": None, "aux": "auxiliary", "proposed": "bumpless"}
+LAWS = tuple(FORMS)
 
 
 def mass_matrix(q: np.ndarray, theta: np.ndarray = THETA_TRUE) -> np.ndarray:
@@ -202,6 +206,7 @@ class _ClosedLoop:
         c, g, a = scenario.controller, scenario.controller.gains, scenario.actuator
         tr = scenario.trajectory
         self.law = c.law
+        self.filter = FORMS[c.law]
         self.exact_qr_ddot = c.qr_ddot == "exact"
         self.use_tanh = c.sign_function == "tanh"
         self.tanh_epsilon = float(c.tanh_epsilon)
@@ -209,13 +214,18 @@ class _ClosedLoop:
         self.nu = float(c.nu)
         self.K_s = _vec(g.K_s, 2, "controller.gains.K_s")
         self.K_J = _vec(g.K_J, 2, "controller.gains.K_J")
-        self.K_P = _vec(g.K_P, 2, "controller.gains.K_P")
-        self.K_xi = _vec(g.K_xi, 2, "controller.gains.K_xi")
         self.lam = _vec(g.lam, 2, "controller.gains.lam")
         self.Gamma = _vec(g.Gamma, 4, "controller.gains.Gamma")
-        self.Gamma_delta = _vec(g.Gamma_delta, 2, "controller.gains.Gamma_delta")
-        self.K = float(g.K)
-        self.K_delta = float(g.K_delta)
+
+        def own(name: str, size: int) -> np.ndarray:  # a gain of the laws that read it
+            value = getattr(g, name, None)
+            return (
+                np.zeros(size) if value is None else _vec(value, size, f"controller.gains.{name}")
+            )
+
+        self.K_P, self.K_xi, self.Gamma_delta = own("K_P", 2), own("K_xi", 2), own("Gamma_delta", 2)
+        self.K = float(getattr(g, "K", 0.0))
+        self.K_delta = float(getattr(g, "K_delta", 0.0))
         self.u_max = _vec(a.u_max, 2, "actuator.u_max")
         self.delta = _vec(a.delta, 2, "actuator.delta")
         self.fault_onset = float(a.fault_onset)
@@ -230,9 +240,9 @@ class _ClosedLoop:
             _vec(i.v, 2, "initial.v"),
             _vec(i.theta_hat, 4, "initial.theta_hat"),
         ]
-        if self.law == "aux":
+        if self.filter == "auxiliary":
             parts.append(_vec(i.xi, 2, "initial.xi"))
-        elif self.law == "proposed":
+        elif self.filter == "bumpless":
             parts += [_vec(i.delta_hat, 2, "initial.delta_hat"), _vec(i.xi, 2, "initial.xi")]
         self.y0 = np.concatenate(parts)
         self.zeros2 = np.zeros(2)
@@ -261,7 +271,7 @@ class _ClosedLoop:
     ) -> np.ndarray | tuple[np.ndarray, dict[str, np.ndarray]]:
         """ẏ at (t, y) with fault δ; with ``signals`` also the dict of logged algebraic signals."""
         q, v, theta_hat = y[0:2], y[2:4], y[4:8]
-        law = self.law
+        form = self.filter
         q12 = q[0] + q[1]
         c1, s1, c12, s12 = math.cos(q[0]), math.sin(q[0]), math.cos(q12), math.sin(q12)
 
@@ -285,11 +295,11 @@ class _ClosedLoop:
         # The control law.
         tau = Y @ theta_hat - self.K_s * s - J.T @ (self.K_J * (J @ s))
         theta_hat_dot = -self.Gamma * (Y.T @ s)
-        if law == "ideal":
+        if form is None:  # law (2)
             xi = delta_hat = self.zeros2
             tau_p = tau
             tail = ()
-        elif law == "aux":
+        elif form == "auxiliary":  # law (6)
             xi, delta_hat = y[8:10], self.zeros2
             tau_p = tau + self.K_P * xi
             d_tau = self._sat(tau_p) - tau_p
@@ -329,7 +339,7 @@ class _ClosedLoop:
         theta_err = theta_hat - THETA_TRUE
         V_theta = 0.5 * (theta_err @ (theta_err / self.Gamma))
         V = 0.5 * (s @ (M @ s))
-        if law == "proposed":
+        if form == "bumpless":
             delta_err = delta_hat - delta
             V_delta = 0.5 * (delta_err @ (delta_err / self.Gamma_delta))
             with np.errstate(over="ignore", invalid="ignore"):

@@ -17,6 +17,7 @@ file, the value given and what is allowed.
 # No `from __future__ import annotations` here: yaml_load_typed reads the fields' real types.
 
 import dataclasses as dc
+import importlib
 import importlib.resources
 import math
 import re
@@ -25,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load_typed
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 
 from satfault_drake.files import (
@@ -41,7 +42,12 @@ from satfault_drake.files import (
     scenario_file,
 )
 
+# The bundled laws (satfault_drake/laws.py); ``controller.law`` may also be an import path
+# ``package.module:NAME`` of a user's :class:`~satfault_drake.laws.Law`.
 LAWS = ("ideal", "aux", "proposed")
+# The module that resolves a law's name (imported when a scenario is loaded: the law's gains
+# config type types ``controller.gains``).
+LAWS_MODULE = "satfault_drake.laws"
 QR_DDOT_FORMS = ("exact", "paper")
 SIGN_FUNCTIONS = ("sgn", "tanh")
 TIME_MODELS = ("continuous", "sampled")
@@ -216,39 +222,19 @@ class TrajectoryConfig:
             _check_sizes(harmonic, f"{path}.harmonics[{k}]", HarmonicConfig.SIZES, sizes)
 
 
-@dc.dataclass
-class GainsConfig:
-    """Gains, each the diagonal of its matrix (the paper's gains are diagonal)."""
+class DiagonalGains:
+    """The checks of a law's gains config: each list of ``SIZES`` the diagonal of a
+    positive-definite matrix (size "n", "p" or "w"), each number of ``SCALARS`` finite and
+    >= 0. A law's gains config (a dataclass) derives from it and holds only the gains the law
+    reads."""
 
-    # K_s, per joint, in (2), (6), (17); condition (20) asks K_s > I.
-    K_s: list[float] = dc.field(default_factory=lambda: [5.0, 5.0])
-    # K_J, per task axis, in the term J^T K_J J s.
-    K_J: list[float] = dc.field(default_factory=lambda: [2.0, 2.0])
-    # K_P, per joint: weight of xi in (6) and (17).
-    K_P: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    # K_xi, per joint: decay of the filters (5) and (15); condition (21) asks K_xi > (I + K_P^2)/2.
-    K_xi: list[float] = dc.field(default_factory=lambda: [3.0, 3.0])
-    # lambda, per task axis, in q̇r = J⁺(Ẋ^d − λ e).
-    lam: list[float] = dc.field(default_factory=lambda: [20.0, 20.0])
-    # Gamma, per parameter: adaptation gain of Θ̂ in (2) and (19).
-    Gamma: list[float] = dc.field(default_factory=lambda: [10.0, 10.0, 10.0, 10.0])
-    # Gamma_delta, per joint: adaptation gain of δ̂ in (18).
-    Gamma_delta: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
-    # K: gating exponent of the Θ̂ law (19), exp(-K ||xi||) (PAPER.md 4.2).
-    K: float = 100.0
-    # K_delta: gating exponent of the δ̂ law (18), exp(-K_delta ||xi||).
-    K_delta: float = 100.0
-
-    # The diagonal gains: each list's size, each entry finite and > 0.
-    SIZES = {
-        "K_s": "n", "K_J": "p", "K_P": "n", "K_xi": "n", "lam": "p", "Gamma": "w",
-        "Gamma_delta": "n",
-    }  # fmt: skip
+    SIZES: typing.ClassVar[dict[str, str]] = {}
+    SCALARS: typing.ClassVar[tuple[str, ...]] = ()
 
     def check(self, path: str = "controller.gains") -> None:
         for name in self.SIZES:
             _positive(f"{path}.{name}", getattr(self, name))
-        for name in ("K", "K_delta"):
+        for name in self.SCALARS:
             value = getattr(self, name)
             _require(
                 math.isfinite(value) and value >= 0,
@@ -262,9 +248,88 @@ class GainsConfig:
 
 
 @dc.dataclass
+class IdealGains(DiagonalGains):
+    """The gains of law (2), each the diagonal of its matrix."""
+
+    # K_s, per joint, in (2).
+    K_s: list[float] = dc.field(default_factory=lambda: [5.0, 5.0])
+    # K_J, per task axis, in the term J^T K_J J s.
+    K_J: list[float] = dc.field(default_factory=lambda: [2.0, 2.0])
+    # lambda, per task axis, in q̇r = J⁺(Ẋ^d − λ e).
+    lam: list[float] = dc.field(default_factory=lambda: [20.0, 20.0])
+    # Gamma, per parameter: adaptation gain of Θ̂ in (2).
+    Gamma: list[float] = dc.field(default_factory=lambda: [10.0, 10.0, 10.0, 10.0])
+
+    SIZES: typing.ClassVar[dict[str, str]] = {"K_s": "n", "K_J": "p", "lam": "p", "Gamma": "w"}
+
+
+@dc.dataclass
+class AuxGains(DiagonalGains):
+    """The gains of the auxiliary filter (5) with law (6), each the diagonal of its matrix."""
+
+    # K_s, per joint, in (6); the condition below (12) asks K_s > I.
+    K_s: list[float] = dc.field(default_factory=lambda: [5.0, 5.0])
+    # K_J, per task axis, in the term J^T K_J J s.
+    K_J: list[float] = dc.field(default_factory=lambda: [2.0, 2.0])
+    # K_P, per joint: weight of xi in (6).
+    K_P: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
+    # K_xi, per joint: decay of the filter (5).
+    K_xi: list[float] = dc.field(default_factory=lambda: [3.0, 3.0])
+    # lambda, per task axis, in q̇r = J⁺(Ẋ^d − λ e).
+    lam: list[float] = dc.field(default_factory=lambda: [20.0, 20.0])
+    # Gamma, per parameter: adaptation gain of Θ̂ in (2).
+    Gamma: list[float] = dc.field(default_factory=lambda: [10.0, 10.0, 10.0, 10.0])
+
+    SIZES: typing.ClassVar[dict[str, str]] = {
+        "K_s": "n", "K_J": "p", "K_P": "n", "K_xi": "n", "lam": "p", "Gamma": "w",
+    }  # fmt: skip
+
+
+@dc.dataclass
+class GainsConfig(DiagonalGains):
+    """The gains of the proposed law (15)-(21), each the diagonal of its matrix (the paper's
+    gains are diagonal)."""
+
+    # K_s, per joint, in (17); condition (20) asks K_s > I.
+    K_s: list[float] = dc.field(default_factory=lambda: [5.0, 5.0])
+    # K_J, per task axis, in the term J^T K_J J s.
+    K_J: list[float] = dc.field(default_factory=lambda: [2.0, 2.0])
+    # K_P, per joint: weight of xi in (17).
+    K_P: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
+    # K_xi, per joint: decay of the filter (15); condition (21) asks K_xi > (I + K_P^2)/2.
+    K_xi: list[float] = dc.field(default_factory=lambda: [3.0, 3.0])
+    # lambda, per task axis, in q̇r = J⁺(Ẋ^d − λ e).
+    lam: list[float] = dc.field(default_factory=lambda: [20.0, 20.0])
+    # Gamma, per parameter: adaptation gain of Θ̂ in (19).
+    Gamma: list[float] = dc.field(default_factory=lambda: [10.0, 10.0, 10.0, 10.0])
+    # Gamma_delta, per joint: adaptation gain of δ̂ in (18).
+    Gamma_delta: list[float] = dc.field(default_factory=lambda: [1.0, 1.0])
+    # K: gating exponent of the Θ̂ law (19), exp(-K ||xi||) (PAPER.md 4.2).
+    K: float = 100.0
+    # K_delta: gating exponent of the δ̂ law (18), exp(-K_delta ||xi||).
+    K_delta: float = 100.0
+
+    SIZES: typing.ClassVar[dict[str, str]] = {
+        "K_s": "n", "K_J": "p", "K_P": "n", "K_xi": "n", "lam": "p", "Gamma": "w",
+        "Gamma_delta": "n",
+    }  # fmt: skip
+    SCALARS: typing.ClassVar[tuple[str, ...]] = ("K", "K_delta")
+
+
+ProposedGains = GainsConfig
+
+
+_IMPORT_PATH = re.compile(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*")
+
+
+@dc.dataclass
 class ControllerConfig:
-    # `ideal` = law (2); `aux` = filter (5) with law (6); `proposed` = (15)-(21).
+    # `ideal` = law (2); `aux` = filter (5) with law (6); `proposed` = (15)-(21); or a
+    # user's law by its import path, `package.module:NAME` (satfault_drake/laws.py, Law).
     law: str = "proposed"
+    # The law's own gains (its gains config type: GainsConfig for the proposed law,
+    # AuxGains, IdealGains, a user law's own); a gain the law does not read is ignored with
+    # a warning.
     gains: GainsConfig = dc.field(default_factory=GainsConfig)
     # Reference acceleration: `exact` is d/dt of q̇r (the proof needs it), `paper` the printed
     # J⁺(Ẍ^d − λ ė) (PAPER.md 4.1).
@@ -282,7 +347,12 @@ class ControllerConfig:
     damping: float = 0.0
 
     def check(self, path: str = "controller") -> None:
-        _one_of(f"{path}.law", self.law, LAWS)
+        _require(
+            self.law in LAWS or _IMPORT_PATH.fullmatch(self.law) is not None,
+            f"{path}.law",
+            self.law,
+            f"allowed: {', '.join(LAWS)}, or a law's import path package.module:NAME",
+        )
         _one_of(f"{path}.qr_ddot", self.qr_ddot, QR_DDOT_FORMS)
         _one_of(f"{path}.sign_function", self.sign_function, SIGN_FUNCTIONS)
         self.gains.check(f"{path}.gains")
@@ -775,12 +845,72 @@ def load_scenario(
     ``overrides`` maps dotted field paths (``"actuator.u_max"``) to values, merged on top of the
     file as ``satfault run --set`` does. Raises :class:`ScenarioError` on any bad input.
     """
-    loaded, base_dir = read_typed_yaml(Scenario, filename, data, "scenario", overrides)
+    loaded, base_dir = read_typed_yaml(
+        Scenario, filename, data, "scenario", overrides, variants=_law_gains
+    )
     scenario = typing.cast(Scenario, loaded)
     _resolve_paths(scenario, base_dir)
     if validate_it:
         scenario.check()
     return scenario
+
+
+def resolve_law(name: str, base_dir: Path | None = None) -> Any:
+    """The :class:`~satfault_drake.laws.Law` a scenario's ``controller.law`` names: a bundled
+    law, or a user's by its import path (``package.module:NAME``, imported from the Python
+    path, else from ``base_dir``, the scenario file's folder).
+
+    Raises:
+        ScenarioError: the name is neither, or the path does not lead to a Law.
+    """
+    laws = importlib.import_module(LAWS_MODULE)
+    return laws.resolve_law(name, base_dir)
+
+
+# Every gain a bundled law reads: a scenario may list one its own law does not read (files
+# written before each law had its own gains), which is then ignored with a warning.
+KNOWN_GAINS = tuple(f.name for f in dc.fields(GainsConfig))
+# The attribute of a loaded scenario holding the warnings of its loading (the gains ignored).
+_LOAD_WARNINGS = "_load_warnings"
+
+
+def load_warnings(scenario: Scenario) -> list[str]:
+    """The warnings of loading ``scenario`` (a gain its law does not read, ignored)."""
+    return list(getattr(scenario, _LOAD_WARNINGS, ()))
+
+
+def _law_gains(raw: dict[str, Any], base_dir: Path) -> Any:
+    """Takes ``controller.gains`` out of the raw data and reads it into the gains config type
+    of the law ``controller.law`` names; returns what sets it on the loaded scenario."""
+    controller = raw.get("controller", {})
+    if not isinstance(controller, dict):
+        return None  # (refused by the schema's check)
+    name = controller.get("law", ControllerConfig.law)
+    if not isinstance(name, str):
+        return None
+    ControllerConfig(law=name).check()  # a bundled name or an import path
+    law = resolve_law(name, base_dir)
+    schema = law.gains
+    given = controller.pop("gains", None)
+    if given is None:
+        given = {}
+    if not isinstance(given, dict):
+        raise ScenarioError(f"controller.gains: expected a mapping, got {excerpt(given)}")
+    own = [f.name for f in dc.fields(schema)]
+    ignored = [k for k in given if k not in own and k in KNOWN_GAINS]
+    kept = {k: v for k, v in given.items() if k not in ignored}
+    _check_raw(kept, schema, "controller.gains")
+    try:
+        gains = yaml_load_typed(schema=schema, data=yaml.safe_dump(kept), defaults=schema())  # type: ignore[no-untyped-call]
+    except Exception as e:
+        raise ScenarioError(f"controller.gains: {str(e).splitlines()[0]}") from None
+    notes = [f"controller.gains.{k}: law {name} does not read it (ignored)" for k in ignored]
+
+    def apply(scenario: Scenario) -> None:
+        scenario.controller.gains = gains
+        setattr(scenario, _LOAD_WARNINGS, notes)
+
+    return apply
 
 
 def read_typed_yaml(
@@ -789,13 +919,16 @@ def read_typed_yaml(
     data: str | None,
     kind: str,
     overrides: dict[str, Any] | None = None,
+    variants: Any = None,
 ) -> tuple[Any, Path]:
     """A YAML file (or text) read into the dataclass ``schema``, and the folder it is in.
 
     Shared by the scenario and the sweep files: ``overrides`` (dotted paths) merge on top,
     every error is a one-line :class:`ScenarioError` naming the file or the field's path, and
     ``yaml_load_typed`` fills the dataclasses (unknown keys refused). ``kind`` names the file
-    in the messages.
+    in the messages. ``variants(raw, base_dir)``, when given, takes out of the raw data the
+    parts whose type another field chooses (a law's gains) and returns what sets them on the
+    loaded object (or None).
     """
     if (filename is None) == (data is None):
         raise ValueError("give exactly one of filename or data")
@@ -826,12 +959,15 @@ def read_typed_yaml(
         raise ScenarioError(f"{label}: expected a mapping of fields at the top")
     for key, value in (overrides or {}).items():
         _set_dotted(raw, key, value, schema)
+    finish = variants(raw, base_dir) if variants is not None else None
     _check_raw(raw, schema, "")
     try:
         dumped = yaml.safe_dump(raw)
         loaded = yaml_load_typed(schema=schema, data=dumped, defaults=schema())  # type: ignore[no-untyped-call]
     except Exception as e:  # yaml_load_typed's own errors, should _check_raw miss one
         raise ScenarioError(f"{label}: {str(e).splitlines()[0]}") from None
+    if finish is not None:
+        finish(loaded)
     return loaded, base_dir
 
 
@@ -918,44 +1054,15 @@ def _set_dotted(raw: dict[str, Any], dotted: str, value: Any, schema: Any = None
 
 
 def dump_scenario(scenario: Scenario) -> str:
-    """The scenario as YAML, every field written out; loading it gives the same scenario."""
-    return str(yaml_dump_typed(scenario))  # type: ignore[no-untyped-call]
+    """The scenario as YAML, every field written out; loading it gives the same scenario.
 
-
-def condition_warnings(scenario: Scenario) -> list[str]:
-    """The gains that break the paper's sufficient conditions: warnings, not errors.
-
-    Proposed law: (20) K_s > I and (21) K_ξ > ½(I + K_PᵀK_P). Law (6): the conditions the
-    prior work states below (12), K_s > I (a lower bound of JᵀK_J J + K_s) and
-    K_ξ − ½(I + K_PᵀK_P) ≥ ½I.
+    The law's gains are written as their own config type gives them (``controller.gains``
+    holds the law's own gains, whatever its type).
     """
-    g = scenario.controller.gains
-    law = scenario.controller.law
-    out = []
-    if law in ("proposed", "aux"):
-        bad = [i for i, k in enumerate(g.K_s) if not k > 1.0]
-        if bad:
-            eq = "(20)" if law == "proposed" else "(12)"
-            out.append(
-                f"controller.gains.K_s: {g.K_s} breaks condition {eq} K_s > I at joint(s) {bad}"
-            )
-        excess = [kx - 0.5 * (1.0 + kp**2) for kx, kp in zip(g.K_xi, g.K_P, strict=True)]
-        if law == "proposed":
-            bad, eq = [i for i, d in enumerate(excess) if not d > 0], "(21) K_xi > (I + K_P^2)/2"
-        else:
-            bad, eq = [i for i, d in enumerate(excess) if not d >= 0.5], "K_xi - (I+K_P^2)/2 >= I/2"
-        if bad:
-            out.append(
-                f"controller.gains.K_xi: {g.K_xi} with K_P = {g.K_P} breaks condition {eq} "
-                f"at joint(s) {bad}"
-            )
-    if law == "proposed":
-        cap = scenario.controller.delta_hat_max
-        above = [i for i, d in enumerate(scenario.actuator.delta) if d > cap]
-        if above:
-            out.append(
-                f"actuator.delta: {scenario.actuator.delta} exceeds controller.delta_hat_max = "
-                f"{cap:g} at joint(s) {above}: the estimate δ̂ is capped below the fault, so the "
-                "run may not track (raise controller.delta_hat_max above it, below 1)"
-            )
-    return out
+    gains = scenario.controller.gains
+    if type(gains) is GainsConfig:
+        return str(yaml_dump_typed(scenario))  # type: ignore[no-untyped-call]
+    controller = dc.replace(scenario.controller, gains=GainsConfig())
+    plain = yaml.safe_load(yaml_dump_typed(dc.replace(scenario, controller=controller)))  # type: ignore[no-untyped-call]
+    plain["controller"]["gains"] = yaml.safe_load(yaml_dump_typed(gains))  # type: ignore[no-untyped-call]
+    return str(yaml_dump(plain))  # type: ignore[no-untyped-call]

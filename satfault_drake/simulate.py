@@ -14,7 +14,7 @@ import dataclasses as dc
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,7 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import EventStatus
 
 from satfault_drake.checks import pre_run_warnings
-from satfault_drake.diagram import LOG_SIGNALS, BuiltDiagram, build_diagram
+from satfault_drake.diagram import LOG_SIGNALS, LOG_SIZES, BuiltDiagram, build_diagram
 from satfault_drake.files import (
     RUN_FOLDER_FILES,
     ProgressBar,
@@ -36,6 +36,7 @@ from satfault_drake.files import (
 )
 from satfault_drake.robot import condition_number
 from satfault_drake.scenario import Scenario, dump_scenario, load_scenario
+from satfault_drake.systems.block import State
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
 
@@ -132,8 +133,11 @@ def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
 
 
 def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]:
-    """The loggers' samples as the log format's arrays."""
+    """The loggers' samples as the log format's arrays: the standard signals
+    (:data:`~satfault_drake.diagram.LOG_SIGNALS`, zeros for one the diagram lacks), then the
+    blocks' own ``logged`` signals."""
     n = built.robot.n
+    names = (*LOG_SIGNALS, *built.extra_signals)
     data: dict[str, Any] = {}
     t: Any = None
     for name, logger in built.loggers.items():
@@ -145,14 +149,15 @@ def collect_log(built: BuiltDiagram, root_context: Any) -> dict[str, np.ndarray]
         inputs = data.pop(FUSED_INPUTS)
         data["state"] = built.readout.input_of("state", inputs)
         signals = built.readout.over(t, inputs)
-        data.update({k: v for k, v in signals.items() if k in LOG_SIGNALS and k not in data})
-        for name in ("xi", "delta_hat"):  # the laws without them log zeros
-            data.setdefault(name, np.zeros((len(t), n)))
+        data.update({k: v for k, v in signals.items() if k in names and k not in data})
     state = data.pop("state")
     out = {"t": t, "q": state[:, :n], "v": state[:, n:]}
     out.update(data)
+    sizes = {"n": n, "p": built.robot.p, "w": built.robot.w, "1": 1}
+    for name in LOG_SIGNALS:  # the laws without one log zeros
+        out.setdefault(name, np.zeros((len(t), sizes[LOG_SIZES[name]])))
     out["V"] = out["V"][:, 0]
-    return {name: out[name] for name in ("t", *LOG_SIGNALS)}
+    return {name: out[name] for name in ("t", *names)}
 
 
 def _integrator_counts(integrator: Any) -> dict[str, float]:
@@ -193,25 +198,45 @@ def _integrator_stats(simulator: Simulator, earlier: dict[str, float]) -> dict[s
     return {k: (v if math.isfinite(v) else None) for k, v in stats.items()}
 
 
+# A user's monitor: called after each log period with the built diagram and the simulator's
+# context; a text it returns stops the run (status ``stopped``, the text its reason).
+Monitor = Callable[[BuiltDiagram, Any], "str | None"]
+
+
 def run_simulation(
     scenario: Scenario,
     *,
     progress: bool = False,
     built: BuiltDiagram | None = None,
     warnings: list[str] | None = None,
+    monitors: Sequence[Monitor] = (),
 ) -> RunResult:
     """Builds (unless given) and simulates the scenario in memory; writes nothing.
 
     The run stops early, with its status and reason in the summary and the log up to then,
     when the state or an estimate becomes non-finite or crosses ``scenario.limits``, the
     Jacobian's condition number crosses its limit (without damping), the wall clock runs out,
-    the integrator fails, or the user interrupts. The pre-run checks' ``warnings``
-    (:func:`satfault_drake.checks.pre_run_warnings`, computed unless given) go into the summary.
+    the integrator fails, the user interrupts, or a monitor says so.
+
+    Args:
+        scenario: the scenario.
+        progress: show a progress bar on stderr.
+        built: its built diagram (:func:`~satfault_drake.diagram.build_diagram`, with a law,
+            extra blocks...), built from the scenario unless given.
+        warnings: the pre-run checks' warnings for the summary
+            (:func:`satfault_drake.checks.pre_run_warnings`, computed unless given).
+        monitors: the user's stop conditions and probes, each ``monitor(built, context)``
+            called after each log period, after the run guard's own checks (which stay);
+            a text returned stops the run as ``stopped`` with that reason, None goes on.
+            ``built.value(name, context)`` reads any signal on every backend.
+
+    Returns:
+        The log, the summary and the built diagram.
     """
     if built is None:
         built = build_diagram(scenario)
     if warnings is None:
-        warnings = pre_run_warnings(scenario, built.robot)
+        warnings = pre_run_warnings(scenario, built.robot, built.law)
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
     if scenario.limits.min_step_size > 0:
@@ -259,6 +284,11 @@ def run_simulation(
                 simulator.AdvanceTo(min(k * scenario.log_period, duration))
                 if guard.status == "completed":  # (not after the monitor's stop)
                     guard.check_all(context)
+                for user in monitors if guard.status == "completed" else ():
+                    reason = user(built, context)
+                    if reason is not None:
+                        guard.status, guard.reason = "stopped", str(reason)
+                        break
                 if bar is not None:
                     bar.update(context.get_time())
         except RunStopError:  # the guard's tick (its status and reason are set)
@@ -280,7 +310,7 @@ def run_simulation(
         run_metrics = metrics(log, duration)
     summary = {
         "scenario": scenario.name,
-        "law": scenario.controller.law,
+        "law": built.law.name if built.law is not None else scenario.controller.law,
         "time_model": scenario.time_model.kind,
         "status": status,
         "reason": reason,
@@ -394,7 +424,7 @@ def load_run(run_dir: str | Path, signals: tuple[str, ...] = ()) -> StoredRun:
 
 STOP_STATUSES = (
     "diverged", "singular", "wall_clock_limit", "stalled", "integrator_failure", "failed",
-    "interrupted",
+    "interrupted", "stopped",
 )  # fmt: skip
 
 
@@ -461,33 +491,33 @@ class _RunGuard:
                 bound[self._n :] = lim.max_velocity
             bounds.append(bound)
         self._bound = np.concatenate(bounds) if bounds else np.zeros(0)
+        # The states their blocks declare guarded (State.guard), in the blocks' order, read
+        # from the port of the system carrying them (a block's, or the fused controller's).
         self._estimates: list[tuple[str, Any, Any, Any, float]] = []
-        for key, label, bounded in (
-            ("parameter_estimator", "theta_hat", True),
-            ("bumpless_transfer_filter", "xi", True),
-            ("auxiliary_filter", "xi", True),
-            ("fault_estimator", "delta_hat", False),
-        ):
-            block: Any = built.owners.get(key)
-            if block is not None:
-                port = block.GetOutputPort(label)
-                context = port.get_system().GetMyContextFromRoot(root_context)
-                limit = lim.max_estimate if bounded else np.inf
-                self._estimates.append((label, block, port, context, limit))
+        for declared in built.blocks:
+            state = declared.state
+            if not isinstance(state, State) or state.guard is None:
+                continue
+            block: Any = built.owners[declared.name]
+            port = block.GetOutputPort(state.port)
+            context = port.get_system().GetMyContextFromRoot(root_context)
+            limit = lim.max_estimate if state.guard == "estimate" else np.inf
+            self._estimates.append((state.port, block, port, context, limit))
         self._estimate_bound = np.concatenate(  # every estimate's entries, checked at once
             [np.full(port.size(), limit) for _, _, port, _, limit in self._estimates]
             or [np.zeros(0)]
         )
-        self._J: Callable[[float], Any]  # J at the time given, from the run's context
+        # J at the time given, from the run's context (None: no block outputs J)
+        self._J: Callable[[float], Any] | None = None
         if built.jacobian is not None:  # the fused controller: J from its readout
             fused: Any = built.systems[FUSED_NAME]
             inputs = fused.GetOutputPort(FUSED_INPUTS)
             fused_context = inputs.get_system().GetMyContextFromRoot(root_context)
             jacobian = built.jacobian
             self._J = lambda t: jacobian.at(t, inputs.Eval(fused_context))["J"]
-        else:
-            ref: Any = built.owners["task_space_reference"]
-            J_port, ref_context = ref.GetOutputPort("J"), ref.GetMyContextFromRoot(root_context)
+        elif any("J" in b.outputs for b in built.blocks):
+            J_port: Any = built.port("J")
+            ref_context = J_port.get_system().GetMyContextFromRoot(root_context)
             self._J = lambda t: J_port.Eval(ref_context)
         self._steps = 0  # the monitor's, since its last check
         self._deadline = math.inf
@@ -622,6 +652,8 @@ class _RunGuard:
 
     def _check_condition(self, t: float) -> str | None:
         """Stops the run near a singular configuration (unless the reference is damped)."""
+        if self._J is None:
+            return None
         J = np.asarray(self._J(t)).reshape(self._p, self._n)
         cond = condition_number(J) if np.isfinite(J).all() else math.inf
         self.max_condition = max(self.max_condition, cond)

@@ -79,10 +79,11 @@ def test_declarations_compose_into_one_expression(robot):
     import pydrake.symbolic as sym
 
     from satfault_drake.ops import SYMBOLIC, expressions
-    from satfault_drake.systems import build, controller, fault_compensation
+    from satfault_drake.systems import Setup, build, controller, fault_compensation
 
     scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"))
-    ctrl, comp = controller.declare(scenario.controller, robot), fault_compensation.declare(robot)
+    setup = Setup(scenario, robot)
+    ctrl, comp = controller.declare(setup), fault_compensation.declare(setup)
     variables = {k: sym.MakeVectorVariable(n, k) for k, n in {**ctrl.inputs, **comp.inputs}.items()}
     u = {k: expressions(v) for k, v in variables.items()}
     with np.errstate(all="ignore"):  # Drake's symbolic arithmetic raises numpy's "invalid"

@@ -19,6 +19,7 @@ from satfault_drake.scenario import (
 )
 from satfault_drake.systems import (
     BACKENDS,
+    Setup,
     actuator,
     auxiliary_filter,
     build,
@@ -65,7 +66,7 @@ def advanced(system, context, t):
 
 @backends
 def test_desired_trajectory_is_the_papers(backend):
-    traj = build(desired_trajectory.declare(TrajectoryConfig()), backend)
+    traj = build(desired_trajectory.declare(Setup.of(trajectory=TrajectoryConfig())), backend)
     context = traj.CreateDefaultContext()
     context.SetTime(2.0)
     np.testing.assert_allclose(
@@ -84,7 +85,10 @@ def test_reference_block(robot, backend):
     q, v = np.array([0.3, 1.2]), np.array([0.4, -0.7])
     xd, xdd, xddd = np.array([1.5, 1.1]), np.array([0.1, -0.2]), np.array([0.05, 0.02])
     gains = GainsConfig(lam=[20.0, 20.0])
-    ref = build(task_space_reference.declare(ControllerConfig(gains=gains), robot), backend)
+    ref = build(
+        task_space_reference.declare(Setup.of(robot, controller=ControllerConfig(gains=gains))),
+        backend,
+    )
     context = fixed(ref, state=np.r_[q, v], x_d=xd, xd_dot=xdd, xd_ddot=xddd)
     c1, s1, c12, s12 = np.cos(0.3), np.sin(0.3), np.cos(1.5), np.sin(1.5)
     x = np.array([1.5 * c1 + 1.4 * c12, 1.5 * s1 + 1.4 * s12])
@@ -109,7 +113,7 @@ def test_reference_block(robot, backend):
     qr_ddot = np.linalg.solve(J, xddd - 20 * e_dot - Jdot @ qr_dot)
     np.testing.assert_allclose(out(ref, context, "qr_ddot"), qr_ddot, atol=1e-8)
     paper = ControllerConfig(gains=gains, qr_ddot="paper")
-    paper_ref = build(task_space_reference.declare(paper, robot), backend)
+    paper_ref = build(task_space_reference.declare(Setup.of(robot, controller=paper)), backend)
     context = fixed(paper_ref, state=np.r_[q, v], x_d=xd, xd_dot=xdd, xd_ddot=xddd)
     np.testing.assert_allclose(
         out(paper_ref, context, "qr_ddot"), np.linalg.solve(J, xddd - 20 * e_dot), atol=1e-10
@@ -121,7 +125,7 @@ def test_reference_block_damped_least_squares(robot, backend):
     q, v = np.array([0.3, 1.2]), np.array([0.4, -0.7])
     xd, xdd = np.array([1.5, 1.1]), np.array([0.1, -0.2])
     config = ControllerConfig(gains=GainsConfig(lam=[20.0, 20.0]), damping=0.1)
-    ref = build(task_space_reference.declare(config, robot), backend)
+    ref = build(task_space_reference.declare(Setup.of(robot, controller=config)), backend)
     context = fixed(ref, state=np.r_[q, v], x_d=xd, xd_dot=xdd, xd_ddot=np.zeros(2))
     J = robot.jacobian(q)  # the plant's own Jacobian
     qr_dot = J.T @ np.linalg.solve(
@@ -132,7 +136,7 @@ def test_reference_block_damped_least_squares(robot, backend):
 
 @backends
 def test_regressor_block(robot, backend):
-    reg = build(regressor.declare(robot), backend)
+    reg = build(regressor.declare(Setup.of(robot)), backend)
     q, v, b, a = (
         np.array([0.2, 0.9]),
         np.array([0.5, -0.3]),
@@ -172,7 +176,9 @@ XI = np.array([0.4, 0.1])
 def test_controller_forms(robot, form, backend):
     K_s, K_J, K_P = np.array([5.0, 5.0]), np.array([2.0, 2.0]), np.array([1.0, 1.5])
     gains = GainsConfig(K_s=list(K_s), K_J=list(K_J), K_P=list(K_P))
-    ctrl = build(controller.declare(ControllerConfig(law=form, gains=gains), robot), backend)
+    setup = Setup.of(robot, controller=ControllerConfig(law=form, gains=gains))
+    xi_term = {"ideal": None, "aux": "linear", "proposed": "switched"}[form]
+    ctrl = build(controller.declare(setup, xi=xi_term), backend)
     inputs = dict(Y=Y0.ravel(), theta_hat=TH, s=S, J=J0.ravel())
     if form != "ideal":
         inputs["xi"] = XI
@@ -189,13 +195,15 @@ def test_controller_forms(robot, form, backend):
 @backends
 def test_controller_sgn_of_zero_is_zero_and_tanh_variant(robot, backend):
     gains = GainsConfig(K_s=[5.0, 5.0], K_J=[2.0, 2.0], K_P=[1.0, 1.0])
-    ctrl = build(controller.declare(ControllerConfig(gains=gains), robot), backend)
+    ctrl = build(
+        controller.declare(Setup.of(robot, controller=ControllerConfig(gains=gains))), backend
+    )
     s = np.array([0.0, 0.2])
     inputs = dict(Y=np.zeros(8), theta_hat=TH, s=s, J=np.eye(2).ravel(), xi=XI)
     context = fixed(ctrl, **inputs)
     np.testing.assert_allclose(out(ctrl, context, "tau_star"), -5 * s - 2 * s + XI * [0, 1])
     config = ControllerConfig(gains=gains, sign_function="tanh", tanh_epsilon=0.1)
-    smooth = build(controller.declare(config, robot), backend)
+    smooth = build(controller.declare(Setup.of(robot, controller=config)), backend)
     context = fixed(smooth, **inputs)
     np.testing.assert_allclose(
         out(smooth, context, "tau_star"), -7 * s + XI * np.tanh(s / 0.1), atol=1e-14
@@ -208,7 +216,8 @@ GAMMA = np.array([10.0, 10.0, 5.0, 1.0])
 def theta_estimator(robot, backend, law, time_model=CONTINUOUS):
     config = ControllerConfig(law=law, gains=GainsConfig(Gamma=list(GAMMA), K=100.0))
     initial = InitialConfig(theta_hat=list(TH))
-    return build(parameter_estimator.declare(config, initial, time_model, robot), backend)
+    setup = Setup.of(robot, controller=config, initial=initial, time_model=time_model)
+    return build(parameter_estimator.declare(setup, gated=law == "proposed"), backend)
 
 
 @backends
@@ -243,7 +252,8 @@ def delta_estimator(backend, delta0, K_delta=100.0, time_model=CONTINUOUS):
     gains = GainsConfig(Gamma_delta=[1.0, 2.0], K_delta=K_delta)
     config = ControllerConfig(gains=gains, delta_hat_max=0.95)
     initial = InitialConfig(delta_hat=list(delta0))
-    return build(fault_estimator.declare(config, initial, time_model), backend)
+    setup = Setup.of(controller=config, initial=initial, time_model=time_model)
+    return build(fault_estimator.declare(setup), backend)
 
 
 @backends
@@ -273,7 +283,7 @@ def test_fault_estimator_sampled_update_is_clipped(backend):
 
 @backends
 def test_fault_compensation(robot, backend):
-    comp = build(fault_compensation.declare(robot), backend)
+    comp = build(fault_compensation.declare(Setup.of(robot)), backend)
     context = fixed(comp, tau_star=[8.0, -7.0], delta_hat=[0.2, 0.3])
     np.testing.assert_allclose(out(comp, context, "tau_cmd"), [10.0, -10.0], atol=1e-14)
 
@@ -281,7 +291,9 @@ def test_fault_compensation(robot, backend):
 def xi_filter(module, backend, u_max, xi0, time_model=CONTINUOUS):
     config = ControllerConfig(gains=GainsConfig(K_xi=[3.0, 3.0]), nu=1e-3)
     act = ActuatorConfig(u_max=list(u_max))
-    return build(module.declare(config, act, InitialConfig(xi=list(xi0)), time_model), backend)
+    initial = InitialConfig(xi=list(xi0))
+    setup = Setup.of(controller=config, actuator=act, initial=initial, time_model=time_model)
+    return build(module.declare(setup), backend)
 
 
 @backends
@@ -313,7 +325,8 @@ def test_auxiliary_filter(backend):
 
 @backends
 def test_actuator_saturation_and_fault(backend):
-    act = build(actuator.declare(ActuatorConfig(u_max=[25.0, np.inf], delta=[0.2, 0.3])), backend)
+    config = ActuatorConfig(u_max=[25.0, np.inf], delta=[0.2, 0.3])
+    act = build(actuator.declare(Setup.of(actuator=config)), backend)
     context = fixed(act, tau_cmd=[40.0, -100.0])
     np.testing.assert_allclose(out(act, context, "tau_applied"), [25.0, -70.0])
     context = fixed(act, tau_cmd=[-10.0, 1.0])
@@ -323,7 +336,7 @@ def test_actuator_saturation_and_fault(backend):
 @backends
 def test_actuator_fault_onset_switch(backend):
     config = ActuatorConfig(u_max=[25.0, 25.0], delta=[0.2, 0.3], fault_onset=0.25)
-    late = build(actuator.declare(config), backend)
+    late = build(actuator.declare(Setup.of(actuator=config)), backend)
     context = fixed(late, tau_cmd=[10.0, 30.0])
     np.testing.assert_allclose(out(late, context, "tau_applied"), [10.0, 25.0])  # before onset
     simulator = Simulator(late, context)
@@ -355,7 +368,9 @@ def test_lyapunov_monitor(robot, backend):
     M = robot.mass_matrix(q)
     th_err = th - robot.theta_true
     act = ActuatorConfig(delta=[0.2, 0.3], fault_onset=1.0)
-    block = lyapunov_monitor.declare(ControllerConfig(gains=gains), act, robot)
+    block = lyapunov_monitor.declare(
+        Setup.of(robot, controller=ControllerConfig(gains=gains), actuator=act)
+    )
     mon = build(block, backend)
     context = fixed(mon, state=np.r_[q, 0, 0], s=s, theta_hat=th, xi=XI, delta_hat=dh)
     nx = np.linalg.norm(XI)
@@ -372,8 +387,8 @@ def test_lyapunov_monitor(robot, backend):
     np.testing.assert_allclose(out(mon, context, "V"), [expected([0.0, 0.0])], rtol=1e-12)
     context.SetTime(1.0)  # the fault acts from its onset on
     np.testing.assert_allclose(out(mon, context, "V"), [expected([0.2, 0.3])], rtol=1e-12)
-    ideal = ControllerConfig(law="ideal", gains=gains)
-    mon = build(lyapunov_monitor.declare(ideal, act, robot), backend)
+    ideal = Setup.of(robot, controller=ControllerConfig(law="ideal", gains=gains), actuator=act)
+    mon = build(lyapunov_monitor.declare(ideal, xi=False, delta=False), backend)
     context = fixed(mon, state=np.r_[q, 0, 0], s=s, theta_hat=th)
     np.testing.assert_allclose(
         out(mon, context, "V"), [0.5 * s @ M @ s + 0.5 * th_err @ (th_err / Gamma)], rtol=1e-12

@@ -34,7 +34,7 @@ from satfault_drake.scenario import (
     load_scenario,
 )
 from satfault_drake.simulate import run_simulation
-from satfault_drake.systems import BACKENDS, actuation, build, joint_friction, sensing
+from satfault_drake.systems import BACKENDS, Setup, actuation, build, joint_friction, sensing
 
 backends = pytest.mark.parametrize("backend", list(BACKENDS))
 T = 0.001
@@ -84,7 +84,9 @@ def sensor(backend, counts, cutoff=math.inf, order=1, velocity="difference", q0=
         counts_per_revolution=list(counts), velocity=velocity, cutoff_hz=cutoff, order=order
     )
     initial = InitialConfig(q=list(q0), v=[0.0, 0.0])
-    return build(sensing.declare(config, initial, SAMPLED), backend)
+    return build(
+        sensing.declare(Setup.of(sensing=config, initial=initial, time_model=SAMPLED)), backend
+    )
 
 
 def states(q: np.ndarray, v: np.ndarray | None = None) -> list[np.ndarray]:
@@ -162,7 +164,7 @@ def test_exact_velocity_passes_the_plants(backend):
 def test_friction_is_viscous_plus_regularized_coulomb(backend):
     b, F_c, v_s = np.array([0.01, 0.002]), np.array([0.05, 0.03]), 0.02
     config = FrictionConfig(viscous=list(b), coulomb=list(F_c), velocity_scale=v_s)
-    system = build(joint_friction.declare(config), backend)
+    system = build(joint_friction.declare(Setup.of(friction=config)), backend)
     context = system.CreateDefaultContext()
     for v in ([0.0, 0.0], [0.02, -0.5], [-3.0, 1e-4]):
         v = np.array(v)
@@ -182,9 +184,11 @@ def test_friction_is_viscous_plus_regularized_coulomb(backend):
 def sender(backend, delay, bits, u_max=(1.0, 0.5)):
     """The sampled loop's zero-order hold followed by the actuation block."""
     block = actuation.declare(
-        ActuationConfig(delay_periods=delay, dac_bits=bits),
-        ActuatorConfig(u_max=list(u_max), delta=[0.0, 0.0]),
-        SAMPLED,
+        Setup.of(
+            actuation=ActuationConfig(delay_periods=delay, dac_bits=bits),
+            actuator=ActuatorConfig(u_max=list(u_max), delta=[0.0, 0.0]),
+            time_model=SAMPLED,
+        )
     )
     builder = DiagramBuilder()
     hold = builder.AddSystem(ZeroOrderHold(T, 2))

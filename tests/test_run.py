@@ -14,7 +14,8 @@ from conftest import satfault, scenario_path
 from satfault_drake import build_diagram, load_log, load_scenario, simulate
 from satfault_drake.cli import main
 from satfault_drake.diagram import LOG_SIGNALS
-from satfault_drake.scenario import ScenarioError, condition_warnings
+from satfault_drake.laws import condition_warnings
+from satfault_drake.scenario import ScenarioError
 
 SHORT = ["--set", "duration=0.5"]
 FIG3 = scenario_path("fig3_proposed_sat_fault")

@@ -106,7 +106,7 @@ def plot_heatmap(sweep: Sweep, rows: list[dict[str, Any]], metric: str | None = 
     """
     from matplotlib.colors import LogNorm, Normalize
 
-    from satfault_drake.plotting import LAW_NAMES, _new_figure
+    from satfault_drake.plotting import _new_figure, law_label
 
     metric = metric or sweep.config.metric
     names = [s.name for s in sweep.scenarios]
@@ -136,7 +136,7 @@ def plot_heatmap(sweep: Sweep, rows: list[dict[str, Any]], metric: str | None = 
     panels = fig.subplots(1, len(names), squeeze=False)[0]
     image = None
     for ax, scenario, name in zip(panels, sweep.scenarios, names, strict=True):
-        law = LAW_NAMES.get(scenario.controller.law, scenario.controller.law)
+        law = law_label(scenario.controller.law)
         if any(a.path == "controller.law" for a in sweep.axes):
             law = "controller.law: on the axis"
         ax.set_title(f"{name}\n{law}", fontsize=9)

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import ActuationConfig, ActuatorConfig, TimeModelConfig
-from satfault_drake.systems.block import Block, State
+from satfault_drake.scenario import ActuationConfig, ActuatorConfig
+from satfault_drake.systems.block import Block, Setup, State
 
 
 def dac_steps(actuation: ActuationConfig, actuator: ActuatorConfig) -> np.ndarray:
@@ -29,10 +29,11 @@ def dac_steps(actuation: ActuationConfig, actuator: ActuatorConfig) -> np.ndarra
     return 2.0 * u_max / 2.0**actuation.dac_bits
 
 
-def declare(
-    actuation: ActuationConfig, actuator: ActuatorConfig, time_model: TimeModelConfig
-) -> Block:
+def declare(setup: Setup) -> Block:
     """τ_sent: the held command, d periods late, quantized (see the module docstring)."""
+    actuation, actuator = setup.scenario.actuation, setup.scenario.actuator
+    assert actuation is not None
+    time_model = setup.scenario.time_model
     step = dac_steps(actuation, actuator)
     n = step.size
 
@@ -41,6 +42,6 @@ def declare(
         return ({}, sent) if actuation.delay_periods else ({"tau_sent": sent}, None)
 
     if actuation.delay_periods == 0:
-        return Block("actuation", {"tau_held": n}, {"tau_sent": n}, equation)
+        return Block("actuation", {"tau_held": n}, {"tau_sent": n}, equation, apart=True)
     state = State("tau_sent", np.zeros(n), float(time_model.period), difference=True)
-    return Block("actuation", {"tau_held": n}, {}, equation, state)
+    return Block("actuation", {"tau_held": n}, {}, equation, state, apart=True)

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import ActuatorConfig
-from satfault_drake.systems.block import Block, Switch
+from satfault_drake.systems.block import Block, Setup, Switch
 
 
-def declare(actuator: ActuatorConfig) -> Block:
+def declare(setup: Setup) -> Block:
     """τ_applied = sat((1 − δ) ⊙ τᵖ) (3)-(4) (see the module docstring)."""
+    actuator = setup.scenario.actuator
     u_max = np.asarray(actuator.u_max, dtype=float)
     delta = np.asarray(actuator.delta, dtype=float)
     onset, n = float(actuator.fault_onset), u_max.size
@@ -28,4 +28,5 @@ def declare(actuator: ActuatorConfig) -> Block:
         return {"tau_applied": ops.clip((1.0 - acting) * u["tau_cmd"], -u_max, u_max)}, None
 
     switch = Switch("fault_active", onset) if onset > 0.0 else None
-    return Block("actuator", {"tau_cmd": n}, {"tau_applied": n}, equation, switch)
+    logged = ("tau_applied",)
+    return Block("actuator", {"tau_cmd": n}, {"tau_applied": n}, equation, switch, logged=logged)

@@ -9,19 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import ActuatorConfig, ControllerConfig, InitialConfig, TimeModelConfig
-from satfault_drake.systems.block import Block, State, sample_period
+from satfault_drake.systems.block import Block, Setup, State
 
 
-def declare(
-    controller: ControllerConfig,
-    actuator: ActuatorConfig,
-    initial: InitialConfig,
-    time_model: TimeModelConfig,
-) -> Block:
+def declare(setup: Setup) -> Block:
     """ξ̇ of (5), the ξ filter of law (6)."""
-    K_xi = np.asarray(controller.gains.K_xi, dtype=float)
-    u_max, nu = np.asarray(actuator.u_max, dtype=float), float(controller.nu)
+    K_xi = np.asarray(setup.gains.K_xi, dtype=float)
+    u_max = np.asarray(setup.scenario.actuator.u_max, dtype=float)
+    nu = float(setup.scenario.controller.nu)
 
     def equation(ops, u, xi, t):  # noqa: ANN001, ANN202
         norm = ops.norm(xi)
@@ -33,6 +28,8 @@ def declare(
 
         return {}, ops.if_else(norm <= nu, 0.0 * xi, moving)
 
-    state = State("xi", np.asarray(initial.xi), sample_period(time_model))
+    xi0 = np.asarray(setup.scenario.initial.xi)
+    state = State("xi", xi0, setup.period, guard="estimate")
     n = u_max.size
-    return Block("auxiliary_filter", {"tau_cmd": n, "s": n}, {}, equation, state)
+    inputs = {"tau_cmd": n, "s": n}
+    return Block("auxiliary_filter", inputs, {}, equation, state, logged=("xi",))

@@ -10,12 +10,20 @@ state). Written over ``ops`` (``satfault_drake.ops``), the same function gives n
 (:func:`satfault_drake.systems.symbolic.symbolic_system`, evaluated in C++); a later backend
 (one ``SymbolicVectorSystem`` of several blocks' composed expressions, say) calls the same
 equations on the expressions of the blocks feeding them.
+
+A block module's ``declare(setup)`` makes its :class:`Block` from a :class:`Setup`: the whole
+scenario (its config sections, the law's gains) and the arm. That is all a block takes from
+the scenario; what the run reads of it is in the declaration too: which of its states the run
+guard bounds (:attr:`State.guard`), which of its outputs go into the log
+(:attr:`Block.logged`) and which act on the plant as generalized forces
+(:attr:`Block.forces`).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -29,7 +37,12 @@ from pydrake.systems.framework import (
 )
 
 from satfault_drake.ops import NUMERIC
-from satfault_drake.scenario import TimeModelConfig
+from satfault_drake.robot import RobotModel
+from satfault_drake.scenario import Scenario, TimeModelConfig
+
+# How the run guard bounds a state (:attr:`State.guard`): ``estimate`` every entry within
+# ``limits.max_estimate``, ``finite`` every entry finite (the run stops as ``diverged``).
+GUARDS = ("estimate", "finite")
 
 
 @dc.dataclass(frozen=True)
@@ -43,6 +56,13 @@ class State:
     period: float | None = None  # None: continuous
     post_update: Callable | None = None  # (ops, x) -> x applied to x[k+1] (a projection)
     difference: bool = False  # sampled: the equation returns x[k+1], not a rate
+    # How the run guard bounds x (one of GUARDS), checked after each log period on every
+    # backend; None: not at all beyond the finiteness of the diagram's continuous state.
+    guard: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.guard is not None and self.guard not in GUARDS:
+            raise ValueError(f"State.guard: {self.guard!r}; allowed: None, {', '.join(GUARDS)}")
 
 
 @dc.dataclass(frozen=True)
@@ -64,6 +84,55 @@ class Block:
     equation: Callable
     state: State | Switch | None = None
     time: bool = False  # the equation reads t
+    # The output ports (or the state's port) the log records under their own names, beside
+    # the log's standard signals (simulate.py); a standard signal's port need not be named.
+    logged: tuple[str, ...] = ()
+    # The output ports that act on the plant as generalized forces (n each, summed into its
+    # applied generalized force input): joint friction, an external disturbance.
+    forces: tuple[str, ...] = ()
+    # Standard log signals this block gives in place of the signal of that name (log name ->
+    # its output port): the true x and e of ``task_error`` when the controller's are measured.
+    log_as: dict[str, str] = dc.field(default_factory=dict)
+    # The block reads the plant's true state on its ``state`` input, never the measured one
+    # (``sensing:``): a monitor, the log's true error, an effect acting on the arm itself.
+    true_state: bool = False
+    # On the fused backends, left out of the fused controller as a symbolic block of its own:
+    # a device effect between the plant and the controller (a block with ``forces``, and a
+    # user's extra block, always are).
+    apart: bool = False
+
+
+@dc.dataclass(frozen=True)
+class Setup:
+    """What a block's ``declare(setup)`` takes from the scenario: the whole scenario (its
+    config sections; ``gains``: the law's gains config) and the arm it runs on."""
+
+    scenario: Scenario
+    robot: RobotModel | None = None
+
+    @property
+    def gains(self) -> Any:
+        """The law's gains config (``scenario.controller.gains``)."""
+        return self.scenario.controller.gains
+
+    @property
+    def period(self) -> float | None:
+        """The controller's sample period: None in the continuous time model."""
+        return sample_period(self.scenario.time_model)
+
+    @classmethod
+    def of(cls, robot: RobotModel | None = None, **sections: Any) -> Setup:
+        """A setup from the default scenario with the ``sections`` given (``controller=``,
+        ``actuator=``...), for declaring a block alone.
+
+        Args:
+            robot: the arm (blocks that read its model need it).
+            **sections: fields of :class:`~satfault_drake.scenario.Scenario` to replace.
+
+        Returns:
+            The setup.
+        """
+        return cls(dc.replace(Scenario(), **sections), robot)
 
 
 def sample_period(time_model: TimeModelConfig) -> float | None:

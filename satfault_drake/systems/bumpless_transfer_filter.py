@@ -9,22 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import ActuatorConfig, ControllerConfig, InitialConfig, TimeModelConfig
-from satfault_drake.systems.block import Block, State, sample_period
+from satfault_drake.systems.block import Block, Setup, State
 
 
-def declare(
-    controller: ControllerConfig,
-    actuator: ActuatorConfig,
-    initial: InitialConfig,
-    time_model: TimeModelConfig,
-) -> Block:
+def declare(setup: Setup) -> Block:
     """ξ̇ = −K_ξ ξ + Ū (15), the ξ filter of the proposed law."""
-    K_xi = np.asarray(controller.gains.K_xi, dtype=float)
-    u_max = np.asarray(actuator.u_max, dtype=float)
+    K_xi = np.asarray(setup.gains.K_xi, dtype=float)
+    u_max = np.asarray(setup.scenario.actuator.u_max, dtype=float)
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202
         return {}, -K_xi * x + ops.excess(u["tau_cmd"], u_max)
 
-    state = State("xi", np.asarray(initial.xi), sample_period(time_model))
-    return Block("bumpless_transfer_filter", {"tau_cmd": u_max.size}, {}, equation, state)
+    xi0 = np.asarray(setup.scenario.initial.xi)
+    state = State("xi", xi0, setup.period, guard="estimate")
+    inputs = {"tau_cmd": u_max.size}
+    return Block("bumpless_transfer_filter", inputs, {}, equation, state, logged=("xi",))

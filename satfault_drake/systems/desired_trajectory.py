@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from satfault_drake.scenario import TrajectoryConfig
-from satfault_drake.systems.block import Block
+from satfault_drake.systems.block import Block, Setup
 
 
 def trajectory_arrays(config: TrajectoryConfig) -> tuple[np.ndarray, ...]:
@@ -49,13 +49,13 @@ def desired(
     return c + r * t + x, r + xd, xdd
 
 
-def declare(trajectory: TrajectoryConfig) -> Block:
+def declare(setup: Setup) -> Block:
     """The block of X^d(t) (see the module docstring)."""
-    arrays = trajectory_arrays(trajectory)
+    arrays = trajectory_arrays(setup.scenario.trajectory)
     p = arrays[0].size
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202
         return dict(zip(("x_d", "xd_dot", "xd_ddot"), desired(t, *arrays), strict=True)), None
 
     outputs = {"x_d": p, "xd_dot": p, "xd_ddot": p}
-    return Block("desired_trajectory", {}, outputs, equation, time=True)
+    return Block("desired_trajectory", {}, outputs, equation, time=True, logged=("x_d",))

@@ -6,15 +6,16 @@
 
 from __future__ import annotations
 
-from satfault_drake.robot import RobotModel
-from satfault_drake.systems.block import Block
+from satfault_drake.systems.block import Block, Setup
 
 
-def declare(robot: RobotModel) -> Block:
+def declare(setup: Setup) -> Block:
     """τᵖ = τ* ⊘ (1 − δ̂) (16)."""
-    n = robot.n
+    assert setup.robot is not None
+    n = setup.robot.n
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202
         return {"tau_cmd": u["tau_star"] / (1.0 - u["delta_hat"])}, None
 
-    return Block("fault_compensation", {"tau_star": n, "delta_hat": n}, {"tau_cmd": n}, equation)
+    inputs = {"tau_star": n, "delta_hat": n}
+    return Block("fault_compensation", inputs, {"tau_cmd": n}, equation, logged=("tau_cmd",))

@@ -11,17 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import ControllerConfig, InitialConfig, TimeModelConfig
-from satfault_drake.systems.block import Block, State, sample_period
+from satfault_drake.systems.block import Block, Setup, State
 
 
-def declare(
-    controller: ControllerConfig, initial: InitialConfig, time_model: TimeModelConfig
-) -> Block:
+def declare(setup: Setup) -> Block:
     """δ̂̇ of (18), projected onto [0, δ̂_max] (see the module docstring)."""
+    initial, g = setup.scenario.initial, setup.gains
     n = len(initial.delta_hat)
-    Gamma_delta = np.asarray(controller.gains.Gamma_delta, dtype=float)
-    K_delta, top = float(controller.gains.K_delta), float(controller.delta_hat_max)
+    Gamma_delta = np.asarray(g.Gamma_delta, dtype=float)
+    K_delta, top = float(g.K_delta), float(setup.scenario.controller.delta_hat_max)
 
     def equation(ops, u, delta_hat, t):  # noqa: ANN001, ANN202
         gate = ops.exp(-K_delta * ops.norm(u["xi"]))
@@ -31,5 +29,7 @@ def declare(
     def clip(ops, x):  # noqa: ANN001, ANN202
         return ops.clip(x, np.zeros(n), np.full(n, top))
 
-    state = State("delta_hat", np.asarray(initial.delta_hat), sample_period(time_model), clip)
-    return Block("fault_estimator", {"tau_cmd": n, "s": n, "xi": n}, {}, equation, state)
+    x0 = np.asarray(initial.delta_hat)
+    state = State("delta_hat", x0, setup.period, clip, guard="finite")
+    inputs = {"tau_cmd": n, "s": n, "xi": n}
+    return Block("fault_estimator", inputs, {}, equation, state, logged=("delta_hat",))

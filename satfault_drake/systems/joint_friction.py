@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.scenario import FrictionConfig
-from satfault_drake.systems.block import Block
+from satfault_drake.systems.block import Block, Setup
 
 
-def declare(friction: FrictionConfig) -> Block:
+def declare(setup: Setup) -> Block:
     """τ_f = −(b ⊙ q̇ + F_c ⊙ tanh(q̇/v_s)) (see the module docstring)."""
+    friction = setup.scenario.friction
+    assert friction is not None
     b = np.asarray(friction.viscous, dtype=float)
     F_c = np.asarray(friction.coulomb, dtype=float)
     v_s, n = float(friction.velocity_scale), b.size
@@ -28,4 +29,8 @@ def declare(friction: FrictionConfig) -> Block:
         v = u["state"][n:]
         return {"friction_torque": -(b * v + F_c * ops.tanh(v / v_s))}, None
 
-    return Block("joint_friction", {"state": 2 * n}, {"friction_torque": n}, equation)
+    outputs = {"friction_torque": n}
+    forces = ("friction_torque",)
+    return Block(
+        "joint_friction", {"state": 2 * n}, outputs, equation, forces=forces, true_state=True
+    )

@@ -7,12 +7,14 @@ Inputs: ``state`` (q, q̇), ``qr_dot``, ``qr_ddot`` (n). Output: ``Y`` (n×w, ro
 
 from __future__ import annotations
 
-from satfault_drake.robot import RobotModel, arm
-from satfault_drake.systems.block import Block
+from satfault_drake.robot import arm
+from satfault_drake.systems.block import Block, Setup
 
 
-def declare(robot: RobotModel) -> Block:
+def declare(setup: Setup) -> Block:
     """The regressor block (see the module docstring)."""
+    robot = setup.robot
+    assert robot is not None
     n = robot.n
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202

@@ -26,8 +26,8 @@ import math
 import numpy as np
 
 from satfault_drake.ops import NUMERIC
-from satfault_drake.scenario import InitialConfig, SensingConfig, TimeModelConfig
-from satfault_drake.systems.block import Block, State
+from satfault_drake.scenario import SensingConfig
+from satfault_drake.systems.block import Block, Setup, State
 
 
 def encoder_steps(sensing: SensingConfig) -> np.ndarray:
@@ -41,8 +41,11 @@ def filter_gain(sensing: SensingConfig, period: float) -> float:
     return 1.0 - math.exp(-2.0 * math.pi * sensing.cutoff_hz * period)
 
 
-def declare(sensing: SensingConfig, initial: InitialConfig, time_model: TimeModelConfig) -> Block:
+def declare(setup: Setup) -> Block:
     """q̃ and v̂ as the device measures them (see the module docstring)."""
+    sensing, initial = setup.scenario.sensing, setup.scenario.initial
+    assert sensing is not None
+    time_model = setup.scenario.time_model
     n, T = len(initial.q), float(time_model.period)
     step, alpha, order = encoder_steps(sensing), filter_gain(sensing, T), int(sensing.order)
     inputs, outputs = {"state": 2 * n}, {"measured_state": 2 * n}
@@ -53,7 +56,7 @@ def declare(sensing: SensingConfig, initial: InitialConfig, time_model: TimeMode
             q, v = u["state"][:n], u["state"][n:]
             return {"measured_state": np.concatenate([ops.quantize(q, step), v])}, None
 
-        return Block("sensing", inputs, outputs, passing)
+        return Block("sensing", inputs, outputs, passing, true_state=True, apart=True)
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202
         q_meas = ops.quantize(u["state"][:n], step)
@@ -69,4 +72,4 @@ def declare(sensing: SensingConfig, initial: InitialConfig, time_model: TimeMode
     q0 = NUMERIC.quantize(np.asarray(initial.q, dtype=float), step)
     start = np.concatenate([q0, np.zeros(n * order)])  # q̃[−1] = q̃(0): v̂ starts at 0
     state = State("sensing_memory", start, T, difference=True)
-    return Block("sensing", inputs, outputs, equation, state)
+    return Block("sensing", inputs, outputs, equation, state, true_state=True, apart=True)

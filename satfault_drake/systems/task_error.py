@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.robot import RobotModel, arm
-from satfault_drake.scenario import ControllerConfig
-from satfault_drake.systems.block import Block
+from satfault_drake.robot import arm
+from satfault_drake.systems.block import Block, Setup
 
 
-def declare(controller: ControllerConfig, robot: RobotModel) -> Block:
+def declare(setup: Setup) -> Block:
     """x and e of the true q (see the module docstring)."""
+    controller, robot = setup.scenario.controller, setup.robot
+    assert robot is not None
     n, p = robot.n, robot.p
-    lam = np.asarray(controller.gains.lam, dtype=float)
+    lam = np.asarray(setup.gains.lam, dtype=float)
 
     def equation(ops, u, x, t):  # noqa: ANN001, ANN202
         q, v = u["state"][:n], u["state"][n:]
@@ -28,4 +29,6 @@ def declare(controller: ControllerConfig, robot: RobotModel) -> Block:
         return {"x_true": np.asarray(out["x"]).ravel(), "e_true": np.asarray(out["e"])}, None
 
     inputs = {"state": 2 * n, "x_d": p, "xd_dot": p, "xd_ddot": p}
-    return Block("task_error", inputs, {"x_true": p, "e_true": p}, equation)
+    outputs = {"x_true": p, "e_true": p}
+    log_as = {"x": "x_true", "e": "e_true"}  # the log's x and e: the arm's true ones
+    return Block("task_error", inputs, outputs, equation, true_state=True, log_as=log_as)

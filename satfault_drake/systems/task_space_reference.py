@@ -14,15 +14,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from satfault_drake.robot import RobotModel, arm
-from satfault_drake.scenario import ControllerConfig
-from satfault_drake.systems.block import Block
+from satfault_drake.robot import arm
+from satfault_drake.systems.block import Block, Setup
 
 
-def declare(controller: ControllerConfig, robot: RobotModel) -> Block:
+def declare(setup: Setup) -> Block:
     """The reference block (see the module docstring)."""
+    controller, robot = setup.scenario.controller, setup.robot
+    assert robot is not None
     n, p = robot.n, robot.p
-    lam = np.asarray(controller.gains.lam, dtype=float)
+    lam = np.asarray(setup.gains.lam, dtype=float)
     exact, damping = controller.qr_ddot == "exact", float(controller.damping)
     outputs = dict(x=p, e=p, e_dot=p, s=n, qr_dot=n, qr_ddot=n, J=p * n)
 
@@ -33,4 +34,5 @@ def declare(controller: ControllerConfig, robot: RobotModel) -> Block:
         return {k: np.asarray(out[k]).ravel() for k in outputs}, None
 
     inputs = {"state": 2 * n, "x_d": p, "xd_dot": p, "xd_ddot": p}
-    return Block("task_space_reference", inputs, outputs, equation)
+    logged = ("x", "e", "s")
+    return Block("task_space_reference", inputs, outputs, equation, logged=logged)
