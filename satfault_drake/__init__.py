@@ -1,10 +1,14 @@
 """satfault-drake: adaptive tracking control under actuator saturation and partial loss of
 effectiveness (Ngo & Liu, JDSMC 2024) as Drake block diagrams.
 
-The public API: :func:`load_scenario`, :func:`build_diagram`, :func:`simulate`. They are
-imported on first use, so that importing the package (as the ``satfault`` command does before
-it reads its arguments) does not import Drake: ``satfault --version`` answers at once, and a
-Ctrl-C while Drake loads is the command's own one-line interruption.
+The public API: :func:`load_scenario`, :func:`build_diagram` (with ``law=``,
+``extra_blocks=`` and ``prebuild=``), :func:`run_simulation` (with ``monitors=``),
+:func:`simulate`; a block is declared as a :class:`Block` (its ports, its :class:`State`, its
+equation) from a :class:`Setup` and built on any backend by :func:`build_block`; a law is a
+:class:`Law` (a bundled one by :func:`resolve_law`); :func:`connect_by_name` wires blocks by port
+name. They are imported on first use, so that importing the package (as the ``satfault``
+command does before it reads its arguments) does not import Drake: ``satfault --version``
+answers at once, and a Ctrl-C while Drake loads is the command's own one-line interruption.
 """
 
 from __future__ import annotations
@@ -17,9 +21,12 @@ from importlib.metadata import PackageNotFoundError, version
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from satfault_drake.diagram import BuiltDiagram, build_diagram
-    from satfault_drake.scenario import Scenario, ScenarioError, load_scenario
-    from satfault_drake.simulate import RunResult, load_log, simulate
+    from satfault_drake.diagram import BuiltDiagram, build_diagram, connect_by_name
+    from satfault_drake.laws import Law, resolve_law, tracking
+    from satfault_drake.scenario import DiagonalGains, Scenario, ScenarioError, load_scenario
+    from satfault_drake.simulate import RunResult, load_log, run_simulation, simulate
+    from satfault_drake.systems import build_block
+    from satfault_drake.systems.block import Block, Setup, State, Switch
 
 # A simulation runs in one thread on small matrices, where BLAS's threads never pay; OpenBLAS
 # (numpy's and scipy's) keeps them spinning after each call, taking a core from the run (on a
@@ -35,8 +42,19 @@ except PackageNotFoundError:  # imported from a source tree that is not installe
 
 # Each public name and the module it lives in.
 _EXPORTS = {
+    "Block": "satfault_drake.systems.block",
     "BuiltDiagram": "satfault_drake.diagram",
+    "DiagonalGains": "satfault_drake.scenario",
+    "Law": "satfault_drake.laws",
+    "Setup": "satfault_drake.systems.block",
+    "State": "satfault_drake.systems.block",
+    "Switch": "satfault_drake.systems.block",
+    "build_block": "satfault_drake.systems",
     "build_diagram": "satfault_drake.diagram",
+    "connect_by_name": "satfault_drake.diagram",
+    "resolve_law": "satfault_drake.laws",
+    "run_simulation": "satfault_drake.simulate",
+    "tracking": "satfault_drake.laws",
     "Scenario": "satfault_drake.scenario",
     "ScenarioError": "satfault_drake.scenario",
     "load_scenario": "satfault_drake.scenario",
@@ -46,16 +64,31 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "Block",
     "BuiltDiagram",
+    "DiagonalGains",
+    "Law",
     "RunResult",
     "Scenario",
     "ScenarioError",
+    "Setup",
+    "State",
+    "Switch",
     "__version__",
+    "build_block",
     "build_diagram",
+    "connect_by_name",
     "load_log",
     "load_scenario",
+    "resolve_law",
+    "run_simulation",
     "simulate",
+    "tracking",
 ]
+
+
+# The public names whose module calls them otherwise.
+_ATTRIBUTE: dict[str, str] = {}
 
 
 class _Package(types.ModuleType):
@@ -70,7 +103,7 @@ class _Package(types.ModuleType):
         module = _EXPORTS.get(name)
         if module is None:
             raise AttributeError(f"module 'satfault_drake' has no attribute {name!r}")
-        value = getattr(importlib.import_module(module), name)
+        value = getattr(importlib.import_module(module), _ATTRIBUTE.get(name, name))
         self.__dict__[name] = value
         return value
 

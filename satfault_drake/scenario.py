@@ -879,6 +879,15 @@ def load_warnings(scenario: Scenario) -> list[str]:
     return list(getattr(scenario, _LOAD_WARNINGS, ()))
 
 
+def _resolve_annotations(schema: type) -> None:
+    """Gives the dataclass's fields their types, not the text ``from __future__ import
+    annotations`` leaves there (yaml_load_typed reads a field's type as it is)."""
+    if any(isinstance(f.type, str) for f in dc.fields(schema)):
+        hints = typing.get_type_hints(schema)
+        for f in dc.fields(schema):
+            f.type = hints[f.name]
+
+
 def _law_gains(raw: dict[str, Any], base_dir: Path) -> Any:
     """Takes ``controller.gains`` out of the raw data and reads it into the gains config type
     of the law ``controller.law`` names; returns what sets it on the loaded scenario."""
@@ -891,6 +900,7 @@ def _law_gains(raw: dict[str, Any], base_dir: Path) -> Any:
     ControllerConfig(law=name).check()  # a bundled name or an import path
     law = resolve_law(name, base_dir)
     schema = law.gains
+    _resolve_annotations(schema)
     given = controller.pop("gains", None)
     if given is None:
         given = {}

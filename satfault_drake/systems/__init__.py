@@ -14,10 +14,10 @@ from satfault_drake.systems.symbolic import symbolic_system
 BACKENDS = {"python": python_system, "symbolic": symbolic_system}
 
 
-__all__ = ["BACKENDS", "Block", "Setup", "State", "Switch", "build"]
+__all__ = ["BACKENDS", "Block", "Setup", "State", "Switch", "build", "build_block"]
 
 
-def build(block: Block, backend: str = "symbolic", continuous: bool = True) -> System:
+def build_block(block: Block, backend: str = "symbolic", continuous: bool = True) -> System:
     """The block as a Drake system on a backend.
 
     Args:
@@ -37,3 +37,6 @@ def build(block: Block, backend: str = "symbolic", continuous: bool = True) -> S
     if backend == "python":
         return BACKENDS["python"](block)
     return symbolic_system(block, continuous)
+
+
+build = build_block  # (the package's own name for it)

@@ -175,6 +175,9 @@ class BlockSystem(LeafSystem):
             tickets.add(self.discrete_state_ticket(index))
             self._read = lambda c: c.get_discrete_state(index).CopyToVector()
 
+        if not tickets:  # a constant block: its outputs depend on nothing
+            tickets.add(self.nothing_ticket())
+
         def outputs(context: Context) -> dict:
             return self._evaluate(context)[0]
 
