@@ -21,6 +21,7 @@ NAMES = (
     "02_paper_section4.ipynb",
     "03_fault_mid_run.ipynb",
     "04_touch_experiment.ipynb",
+    "05_your_own_law.ipynb",
 )
 QUICK_ENV = "SATFAULT_NOTEBOOK_QUICK"
 # Seconds per cell; a quick-mode cell takes at most ~10 s on an idle 2-core machine.
@@ -77,7 +78,7 @@ def check_ran(nb):
     return images
 
 
-def test_the_four_notebooks_are_there():
+def test_the_notebooks_are_there():
     assert sorted(p.name for p in NOTEBOOKS.glob("*.ipynb")) == sorted(NAMES)
 
 
@@ -133,3 +134,19 @@ def test_04_touch_experiment(monkeypatch):
     assert int(m.group(1)) > 900
     # Figs. 6-7, the null-space figure, the chatter window and the shipped sweep figure.
     assert len(images) >= 5
+
+
+def test_05_your_own_law(monkeypatch):
+    nb = execute(NAMES[4], monkeypatch)
+    check_ran(nb)
+    text = stdout(nb)
+    # the user's law on the three backends and the proposed law, all completed
+    for backend in ("symbolic", "fused"):
+        assert f"kelly_sat_fault [{backend}]: completed" in text
+    assert "fig3_proposed_sat_fault [fused]: completed" in text
+    # the notebook asserts the backends' agreement itself; read its printed deviation too
+    m = re.search(r"backends agree: max \|Δq\| = (\S+) rad", text)
+    assert m, "no backend agreement printed"
+    assert float(m.group(1)) <= 2e-7  # the goldens' tolerance on q
+    # the user's own block's and law's signals are in the log
+    assert re.search(r"logged signals: .*tau_d.*tau_pd", text)

@@ -92,7 +92,7 @@ def fused_system(
 
     ``blocks`` are the declared blocks to fuse (any order), ``sources`` the law's
     "block.port" sources of the signals that are not one output port of their name
-    (``satfault_drake.diagram.LAWS``), ``period`` the sampled time model's period (None:
+    (:attr:`satfault_drake.laws.Law.sources`), ``period`` the sampled time model's period (None:
     continuous), ``continuous`` whether the diagram it goes into has continuous state (a
     continuous plant; without it the systems need no constant state). Inputs the blocks do not
     produce (the plant's ``state``) are the system's input ports; its outputs are what the
