@@ -233,7 +233,7 @@ PROPOSED = Law(
 )
 
 # The bundled laws by name (scenario.LAWS, in the same order).
-BUNDLED: dict[str, Law] = {law.name: law for law in (IDEAL, AUX, PROPOSED)}
+BUNDLED: dict[str, Law] = {bundled.name: bundled for bundled in (IDEAL, AUX, PROPOSED)}
 assert tuple(BUNDLED) == LAWS
 
 
