@@ -118,3 +118,29 @@ def test_extra_block_monitor_and_signal_lookup_on_every_backend():
     scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides={"duration": 0.05})
     plain = run_simulation(scenario)
     assert np.abs(plain.log["q"][-1] - base["q"][-1]).max() > 1e-6
+
+
+def test_prebuild_exports_a_port_and_a_laws_gains_type_is_checked():
+    from pydrake.systems.primitives import PassThrough
+
+    from satfault_drake import build_diagram, resolve_law
+
+    scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides={"duration": 0.1})
+
+    def prebuild(builder, systems):  # the applied torque out of the diagram, through a system
+        tap = builder.AddSystem(PassThrough(2))
+        tap.set_name("tap")
+        builder.Connect(systems["actuator"].GetOutputPort("tau_applied"), tap.get_input_port())
+        builder.ExportOutput(tap.get_output_port(), "tau_applied_out")
+
+    built = build_diagram(scenario, prebuild=prebuild)
+    port = built.diagram.GetOutputPort("tau_applied_out")
+    context = built.diagram.CreateDefaultContext()
+    expected = built.port("tau_applied").Eval(
+        built.systems["actuator"].GetMyContextFromRoot(context)
+    )
+    np.testing.assert_array_equal(port.Eval(context), expected)
+    assert built.law is resolve_law("proposed")
+    # a law whose gains type is not the scenario's: a one-line error naming the field
+    with pytest.raises(ScenarioError, match=r"controller\.gains: a GainsConfig; law ideal reads"):
+        build_diagram(scenario, law=resolve_law("ideal"))
