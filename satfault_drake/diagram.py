@@ -166,7 +166,8 @@ class BuiltDiagram:
             The signal's vector.
 
         Raises:
-            KeyError: no block outputs a signal of that name.
+            KeyError: no block outputs a signal of that name (on the fused backends: none the
+                readout computes, the log's signals and J).
         """
         try:
             port = self.port(name)
@@ -179,11 +180,13 @@ class BuiltDiagram:
             return np.asarray(port.Eval(context))
         inputs = self.systems[FUSED_NAME].GetOutputPort(FUSED_INPUTS)  # type: ignore[attr-defined]
         fused = inputs.Eval(inputs.get_system().GetMyContextFromRoot(root_context))
-        assert self.readout is not None
-        signals = self.readout.at(root_context.get_time(), fused)
-        if name not in signals:
-            raise KeyError(f"no block outputs signal {name!r}")
-        return signals[name]
+        for readout in (self.readout, self.jacobian):
+            if readout is not None and name in dict(readout.signals):
+                return readout.at(root_context.get_time(), fused)[name]
+        raise KeyError(
+            f"signal {name!r}: not a port of the diagram, nor one the fused controller's readout "
+            "computes (the log's signals and J)"
+        )
 
 
 def _fused_owns(built: BuiltDiagram, port: OutputPort) -> bool:
