@@ -21,6 +21,7 @@ NAMES = (
     "02_paper_section4.ipynb",
     "03_fault_mid_run.ipynb",
     "04_touch_experiment.ipynb",
+    "05_your_own_law.ipynb",
     "06_device_over_lcm.ipynb",
 )
 QUICK_ENV = "SATFAULT_NOTEBOOK_QUICK"
@@ -134,6 +135,22 @@ def test_04_touch_experiment(monkeypatch):
     assert int(m.group(1)) > 900
     # Figs. 6-7, the null-space figure, the chatter window and the shipped sweep figure.
     assert len(images) >= 5
+
+
+def test_05_your_own_law(monkeypatch):
+    nb = execute("05_your_own_law.ipynb", monkeypatch)
+    check_ran(nb)
+    text = stdout(nb)
+    # the user's law on the three backends and the proposed law, all completed
+    for backend in ("symbolic", "fused"):
+        assert f"kelly_sat_fault [{backend}]: completed" in text
+    assert "fig3_proposed_sat_fault [fused]: completed" in text
+    # the notebook asserts the backends' agreement itself; read its printed deviation too
+    m = re.search(r"backends agree: max \|Δq\| = (\S+) rad", text)
+    assert m, "no backend agreement printed"
+    assert float(m.group(1)) <= 2e-7  # the goldens' tolerance on q
+    # the user's own block's and law's signals are in the log
+    assert re.search(r"logged signals: .*tau_d.*tau_pd", text)
 
 
 def test_06_device_over_lcm(monkeypatch):
