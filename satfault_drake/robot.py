@@ -17,6 +17,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 from xml.etree import ElementTree
 
 import numpy as np
@@ -28,6 +29,9 @@ from pydrake.multibody.tree import JacobianWrtVariable
 
 from satfault_drake.ops import NUMERIC, NumericOps, SymbolicOps, variables
 from satfault_drake.scenario import MODELS_DIR, PACKAGE_PREFIX, RobotConfig, ScenarioError
+
+if TYPE_CHECKING:
+    from satfault_drake.rnea_symbolic import StagedNewtonEuler
 
 
 def urdf_path(urdf: str) -> Path:
@@ -365,18 +369,20 @@ class UrdfRegressor(Regressor):
 
 
 class NewtonEulerRegressor(Regressor):
-    """The regressor by recursive Newton–Euler (:mod:`satfault_drake.rnea_regressor`), numeric.
+    """The regressor by recursive Newton–Euler (:mod:`satfault_drake.rnea_regressor`).
 
     Built in milliseconds for any number of joints; ``names`` and ``length_power`` as
     :class:`UrdfRegressor`'s (the parameters are each moving body's m, m c, I about its origin,
-    with bodies welded to it lumped in). It has no symbolic form: ``symbolic`` is False, and a
-    call on pydrake symbolic arrays is refused.
+    with bodies welded to it lumped in). A call is numeric (numpy, the reference); the C++
+    backends take its staged symbolic form, ``staged`` (:mod:`satfault_drake.rnea_symbolic`),
+    through :class:`SymbolicArm`.
     """
 
-    symbolic = False
+    symbolic = True
 
     def __init__(self, plant: MultibodyPlant, structural_zeros: bool = True) -> None:
         import satfault_drake.rnea_regressor as ne
+        from satfault_drake.rnea_symbolic import StagedNewtonEuler
 
         field = "from_urdf" if structural_zeros else "from_urdf_full"
         start = time.perf_counter()
@@ -392,15 +398,13 @@ class NewtonEulerRegressor(Regressor):
         self.names = list(self.data.names)
         self.length_power = self.data.length_power.copy()
         self._columns = self.data.columns
+        self.staged = StagedNewtonEuler(self.model, self.gravity, self._columns)
 
     def __call__(
         self, q: np.ndarray, v: np.ndarray, qr_dot: np.ndarray, qr_ddot: np.ndarray
     ) -> np.ndarray:
-        if np.asarray(q).dtype == object:
-            raise ScenarioError(
-                "backend: 'symbolic' is not allowed for this arm; its regressor is numeric "
-                f"(Newton–Euler, n = {self.model.n} joints): use backend: python"
-            )
+        if np.asarray(q).dtype == object:  # (the C++ backends call `staged` with their ops)
+            raise TypeError("NewtonEulerRegressor: numbers only; use .staged on expressions")
         return self.model.full(q, v, qr_dot, qr_ddot, self.gravity)[:, self._columns]
 
 
@@ -529,11 +533,12 @@ class RobotModel:
 
     def check_backend(self, backend: str) -> None:
         """Refuses every backend but ``python`` (the others are built of symbolic
-        expressions) for an arm whose regressor has no symbolic form."""
+        expressions) for an arm whose regressor has no symbolic form (every regressor of
+        this package has one; a user's :class:`Regressor` may not)."""
         if backend != "python" and not getattr(self.regressor, "symbolic", True):
             raise ScenarioError(
                 f"backend: {backend!r} is not allowed for this arm (n = {self.n} joints); its "
-                "regressor is numeric (Newton–Euler): use backend: python"
+                "regressor is numeric: use backend: python"
             )
 
     def effort_limits(self, field: str = "actuator.u_max") -> list[float]:
@@ -788,12 +793,33 @@ class SymbolicArm(NumericArm):
         self.ops = ops
 
     def reference(self, q: np.ndarray, v: np.ndarray, *args: object) -> dict[str, np.ndarray]:
-        kinematics = self.robot.symbolic_kinematics(variables(q), variables(v))
-        h, J, Jdot = (self.ops.share(a) for a in kinematics)
+        staged = self._staged()
+        if staged is not None:  # the Newton–Euler arms: staged per link from its poses
+            _, body, point = self.robot._fast
+            x, J, Jdot = staged.kinematics(self.ops, q, v, body, point)
+            axes = self.robot._axes
+            h, J, Jdot = x[axes], J[axes], Jdot[axes]
+        else:
+            kinematics = self.robot.symbolic_kinematics(variables(q), variables(v))
+            h, J, Jdot = (self.ops.share(a) for a in kinematics)
         return reference_algebra(h, J, lambda b: Jdot @ b, lambda: Jdot, v, *args, self.ops)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        staged = self._staged()
+        if staged is not None:
+            return staged.mass_matrix(self.ops, q)
         return self.robot.symbolic_mass_matrix(variables(q))
+
+    def Y(
+        self, q: np.ndarray, v: np.ndarray, qr_dot: np.ndarray, qr_ddot: np.ndarray
+    ) -> np.ndarray:
+        staged = self._staged()
+        if staged is not None:
+            return staged.regressor(self.ops, q, v, qr_dot, qr_ddot)
+        return self.robot.Y(q, v, qr_dot, qr_ddot)
+
+    def _staged(self) -> StagedNewtonEuler | None:
+        return getattr(self.robot.regressor, "staged", None)
 
 
 def arm(robot: RobotModel, ops: NumericOps) -> NumericArm:

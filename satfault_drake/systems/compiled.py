@@ -28,9 +28,13 @@ What changes against the interpreted expressions:
 - it needs a C compiler (``$CC``, else ``cc``, ``gcc`` or ``clang`` on the PATH) when the
   diagram is built; a missing or failing one is a :class:`CompileError`, one line. The source
   and the library are written to a private temporary folder that is removed once the library
-  is loaded (nothing is written anywhere else), and a compiled library is kept in memory for
-  the process, by its source's hash (the gains are constants in the source: other gains,
-  another compile).
+  is loaded; the library is kept in memory for the process and in the cache folder of the
+  regressors (``$SATFAULT_CACHE_DIR``, else ``~/.cache/satfault_drake``, under ``kernels/``),
+  by the hash of its source, the compiler and its flags (the arm's URDF, its regressor and the
+  gains are all constants in the source: another URDF or other gains, another compile), with
+  the SHA-256 of its bytes beside it: an entry that does not match (truncated, corrupt) is
+  compiled again. The loop is compiled optimized (CFLAGS), the readouts, evaluated once per
+  logged sample, unoptimized (READOUT_CFLAGS): the same IEEE operations either way.
 """
 
 from __future__ import annotations
@@ -44,7 +48,9 @@ import shutil
 import subprocess
 import sysconfig
 import tempfile
+import warnings
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from types import ModuleType
 
 import numpy as np
@@ -57,6 +63,12 @@ K = sym.ExpressionKind
 F = sym.FormulaKind
 COMPILE_TIMEOUT_S = 120.0  # a kernel of the 7-joint arm's loop compiles in a few seconds
 CFLAGS = ("-O2", "-fno-math-errno", "-fPIC", "-shared")  # no -ffast-math: IEEE arithmetic
+# The readouts' (evaluated once per logged sample, not in the loop): the same IEEE operations,
+# unoptimized, since an optimizing compile of the long straight-line code of a 7-joint arm's
+# signals takes the most of a build.
+READOUT_CFLAGS = ("-O0", "-fno-math-errno", "-fPIC", "-shared")
+# Bump when the generated C or its build changes: the libraries cached on disk are then not used.
+CACHE_FORMAT = 1
 
 _UNARY = {
     K.Abs: "fabs",
@@ -343,35 +355,97 @@ def _module_source(module: str, names: Sequence[tuple[str, int, int]]) -> str:
     return "\n".join(lines)
 
 
-def compile_library(source: str, entry_points: Sequence[tuple[str, int, int]] = ()) -> Library:
-    """The C ``source`` (one or more :func:`c_source` functions) compiled and loaded, kept for
-    the process by the source's hash; the functions of ``entry_points`` (name, inputs,
-    outputs) also as a Python extension module's (:func:`kernel`) when Python's headers are
-    installed and compile (else the library alone, called through ctypes). Raises CompileError
-    when there is no C compiler, or with the compiler's first error line when it fails or
-    takes over COMPILE_TIMEOUT_S."""
+def compile_library(
+    source: str,
+    entry_points: Sequence[tuple[str, int, int]] = (),
+    flags: Sequence[str] = CFLAGS,
+) -> Library:
+    """The C ``source`` (one or more :func:`c_source` functions) compiled with ``flags`` and
+    loaded, kept for the process by the source's hash and on disk (:func:`cached_library`);
+    the functions of ``entry_points`` (name, inputs, outputs) also as a Python extension
+    module's (:func:`kernel`) when Python's headers are installed and compile (else the
+    library alone, called through ctypes). Raises CompileError when there is no C compiler,
+    or with the compiler's first error line when it fails or takes over COMPILE_TIMEOUT_S."""
     include = python_include() if entry_points else None
-    key = hashlib.sha256(f"{source}\n{list(entry_points)}\n{include}".encode()).hexdigest()
+    cc = compiler()
+    meta = f"{CACHE_FORMAT}\n{list(entry_points)}\n{include}\n{cc}\n{list(flags)}"
+    key = hashlib.sha256(f"{source}\n{meta}".encode()).hexdigest()
     if key in _LIBRARIES:
         return _LIBRARIES[key]
-    cc = compiler()
+    module_name = f"_satfault_kernel_{key[:16]}"
+    loaded = cached_library(key, module_name, include is not None)
+    if loaded is not None:
+        _LIBRARIES[key] = loaded
+        return loaded
     if cc is None:
         raise CompileError(f"backend {NO_COMPILER}")
-    module_name = f"_satfault_kernel_{key[:16]}"
     with tempfile.TemporaryDirectory(prefix="satfault-kernel-") as folder:
         library, module = os.path.join(folder, "loop.so"), None
         if include is not None:  # the loop's entry points too; if the headers fail, ctypes
             with_module = f"{source}\n{_module_source(module_name, entry_points)}"
-            if _build(cc, with_module, [*CFLAGS, "-I", include], library) is None:
+            if _build(cc, with_module, [*flags, "-I", include], library) is None:
                 module = _load_module(module_name, library)
         if module is None:  # (a file of its own: the first may be loaded)
             library = os.path.join(folder, "plain.so")
-            error = _build(cc, source, list(CFLAGS), library)
+            error = _build(cc, source, list(flags), library)
             if error is not None:
                 raise CompileError(error)
+        _store(key, library, module is not None)
         loaded = Library(ctypes.CDLL(library), module)  # loaded: the files may go
     _LIBRARIES[key] = loaded
     return loaded
+
+
+def _cache_paths(key: str) -> tuple[Path, Path]:
+    """(the library, its SHA-256) of a cache entry."""
+    from satfault_drake.urdf_regressor import cache_dir
+
+    folder = cache_dir() / "kernels"
+    return folder / f"kernel-{key[:40]}.so", folder / f"kernel-{key[:40]}.sha256"
+
+
+def cached_library(key: str, module_name: str, with_module: bool) -> Library | None:
+    """The compiled library of ``key`` from the disk cache (next to the regressors',
+    ``satfault_drake.urdf_regressor.cache_dir``), or None: none there, or one whose bytes do
+    not match the SHA-256 stored beside it (truncated or corrupt: it is built again)."""
+    library, digest = _cache_paths(key)
+    try:
+        data, expected = library.read_bytes(), digest.read_text().split()
+    except OSError:
+        return None
+    if len(expected) != 2 or expected[0] != hashlib.sha256(data).hexdigest():
+        return None
+    module = None
+    if with_module and expected[1] == "module":
+        module = _load_module(module_name, str(library))
+        if module is None:
+            return None
+    try:
+        return Library(ctypes.CDLL(str(library)), module)
+    except OSError:
+        return None
+
+
+def _store(key: str, built: str, with_module: bool) -> None:
+    """Copies a built library into the disk cache, atomically (the library, then its hash);
+    a cache that cannot be written is a warning, the run goes on."""
+    library, digest = _cache_paths(key)
+    try:
+        library.parent.mkdir(parents=True, exist_ok=True)
+        data = Path(built).read_bytes()
+        kind = "module" if with_module else "plain"
+        stamp = f"{hashlib.sha256(data).hexdigest()} {kind}\n".encode()
+        for path, content in ((library, data), (digest, stamp)):
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            try:
+                with os.fdopen(fd, "wb") as f:
+                    f.write(content)
+                os.replace(tmp, path)
+            except BaseException:
+                Path(tmp).unlink(missing_ok=True)
+                raise
+    except OSError as e:
+        warnings.warn(f"compiled library not cached ({library.parent}: {e})", stacklevel=3)
 
 
 def _build(cc: str, source: str, flags: list[str], library: str) -> str | None:

@@ -35,7 +35,10 @@ cost about 6 % of an evaluation of the compiled loop.
 
 from __future__ import annotations
 
+import collections
 import dataclasses as dc
+import math
+import re
 from collections.abc import Callable
 from typing import Any
 
@@ -65,6 +68,8 @@ INPUTS = "fused_inputs"  # the output port the log samples (the controller's inp
 # evaluation and looked up there (README, Performance).
 INLINE_COST = 20
 _SIMPLE = (sym.ExpressionKind.Var, sym.ExpressionKind.Constant)
+# A variable's name in an expression's text: name(index), as MakeVectorVariable names them.
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\(\d+\)")
 
 
 @dc.dataclass
@@ -236,6 +241,25 @@ class FusedController:
     loop: compiled.CompiledSystem | None = None
 
 
+@dc.dataclass
+class _Unit:
+    """Compiled functions built into one library: their C, the entry points called from
+    Python, and what gives each system or readout its function once it is compiled."""
+
+    optimized: bool  # the loop's (CFLAGS), or compiled fast (READOUT_CFLAGS)
+    sources: list[str] = dc.field(default_factory=list)
+    entry_points: list[tuple[str, int, int]] = dc.field(default_factory=list)
+    attach: list[Callable[[compiled.Library], None]] = dc.field(default_factory=list)
+
+    def compile(self) -> None:
+        if not self.sources:
+            return
+        flags = compiled.CFLAGS if self.optimized else compiled.READOUT_CFLAGS
+        library = compiled.compile_library("\n".join(self.sources), self.entry_points, flags)
+        for attach in self.attach:
+            attach(library)
+
+
 class _Recorder:
     """A builder's AddSystem and Connect, keeping the systems added."""
 
@@ -286,10 +310,9 @@ class _Fusion:
         self.wanted: tuple[str, ...] | None = None  # the signals the readout computes
         self.log_sources: dict[str, str] = {}  # signal -> "block.port" the readout gives
         self.compiled = False  # the loop as one compiled function (systems/compiled.py)
-        self.sources_c: list[str] = []  # compiled: each function's C, one library for all
-        self.attach: list[Callable[[compiled.Library], None]] = []  # gives each its function
-        # compiled: the functions called in the loop (name, inputs, outputs)
-        self.entry_points: list[tuple[str, int, int]] = []
+        # compiled: the loop's function and the readouts', each a library of its own (the
+        # loop optimized, the readouts, evaluated once per logged sample, compiled fast)
+        self.units = {"loop": _Unit(True), "readouts": _Unit(False)}
         self.loop: compiled.CompiledSystem | None = None  # compiled: the loop's system
         self.ops = FusedOps(NAME)
         self.t = sym.Variable("t")
@@ -451,10 +474,8 @@ class _Fusion:
         J = [(k, e) for k, e in outputs if k == "J"]
         readout = self._readout(wanted, first)
         jacobian = self._readout(J, first) if J else None
-        if self.sources_c:  # the loop and the readouts: one compile
-            library = compiled.compile_library("\n".join(self.sources_c), self.entry_points)
-            for attach in self.attach:
-                attach(library)
+        for unit in self.units.values():
+            unit.compile()
         loop = self.loop if not sampled else None  # (sampled: evaluated once per sample)
         return FusedController(ports, readout, jacobian, loop)
 
@@ -468,11 +489,12 @@ class _Fusion:
         if self.compiled:  # the same planned values, one compiled call for every sample
             values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
             levels, finals = self._plan(values, first)
-            name = f"readout{len(self.sources_c)}"
-            self.sources_c.append(compiled.c_source(first, self.t, levels, finals, name))
+            unit = self.units["readouts"]
+            name = f"readout{len(unit.sources) + 1}"
+            unit.sources.append(compiled.c_source(first, self.t, levels, finals, name))
             readout = CompiledReadout(signals, layout)
-            self.entry_points.append((name, len(first), sum(size for _, size in signals)))
-            self.attach.append(lambda lib: readout.attach(lib, name))
+            unit.entry_points.append((name, len(first), sum(size for _, size in signals)))
+            unit.attach.append(lambda lib: readout.attach(lib, name))
             return readout
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
@@ -513,13 +535,15 @@ class _Fusion:
                 needed.add(i)
                 todo.extend(reads(defs[i][1]))
         readers = [defs[i][1] for i in needed] + list(finals)
-        text = [str(e) for e in readers]
-        occurrences = {i: sum(t.count(str(defs[i][0])) for t in text) for i in needed}
+        # each variable's occurrences in the readers' text, one pass over it
+        names = collections.Counter(m for e in readers for m in _NAME.findall(str(e)))
+        occurrences = {i: names[str(defs[i][0])] for i in needed}
         inlined: dict[int, sym.Expression] = {}
         exprs: dict[int, sym.Expression] = {}
         for i in (i for i in defs if i in needed):  # in definition order
             exprs[i] = _substitute(defs[i][1], reads(defs[i][1]), inlined, defs)
-            if occurrences[i] == 1 or (occurrences[i] - 1) * _cost(exprs[i]) <= INLINE_COST:
+            k = occurrences[i]
+            if k == 1 or (k - 1) * _cost(exprs[i], INLINE_COST // max(k - 1, 1)) <= INLINE_COST:
                 inlined[i] = exprs[i]
         out = [_substitute(f, reads(f), inlined, defs) for f in finals]
         kept = {i: exprs[i] for i in exprs if i not in inlined}
@@ -575,15 +599,16 @@ class _Fusion:
         carried: list[sym.Variable],
     ) -> OutputPort:
         """The planned values as one compiled function in one system (systems/compiled.py)."""
-        self.sources_c.append(compiled.c_source(carried, self.t, levels, finals, name))
-        self.entry_points.append((name, len(carried), len(finals)))
+        unit = self.units["loop"]
+        unit.sources.append(compiled.c_source(carried, self.t, levels, finals, name))
+        unit.entry_points.append((name, len(carried), len(finals)))
         timed = any(
             v.get_id() == self.t.get_id()
             for e in [*finals, *(e for level in levels for _, e in level)]
             for v in e.GetVariables()
         )
         system = compiled.CompiledSystem(f"{NAME}_{name}", None, len(carried), len(finals), timed)
-        self.attach.append(
+        unit.attach.append(
             lambda lib: system.set_kernel(compiled.kernel(lib, name, len(carried), len(finals)))
         )
         builder.AddSystem(system)
@@ -608,15 +633,21 @@ class _Fusion:
         return [(k, np.array([as_expression(e) for e in v])) for k, v in out.items()]
 
 
-def _cost(e: sym.Expression) -> int:
+def _cost(e: sym.Expression, limit: float = math.inf) -> float:
     """The nodes Drake's interpreter visits to evaluate ``e`` (a shared subtree at each of its
-    occurrences), a product's factors counted again (each is a std::pow call)."""
-    kind = e.get_kind()
-    if kind in (sym.ExpressionKind.Var, sym.ExpressionKind.Constant):
-        return 1
-    _, args = e.Unapply()
-    cost = 1 + (len(args) - 1 if kind == sym.ExpressionKind.Mul else 0)
-    return cost + sum(_cost(a) for a in args if isinstance(a, sym.Expression))
+    occurrences), a product's factors counted again (each is a std::pow call); counted up to
+    just above ``limit`` only (a larger expression's cost is then some number above it)."""
+    cost, todo = 0, [e]
+    while todo and cost <= limit:
+        e = todo.pop()
+        kind = e.get_kind()
+        if kind in (sym.ExpressionKind.Var, sym.ExpressionKind.Constant):
+            cost += 1
+            continue
+        _, args = e.Unapply()
+        cost += 1 + (len(args) - 1 if kind == sym.ExpressionKind.Mul else 0)
+        todo.extend(a for a in args if isinstance(a, sym.Expression))
+    return cost
 
 
 def _substitute(
