@@ -18,6 +18,9 @@ robot:
   regressor: from_urdf
   base_link: iiwa_link_0
   actuate: all_joints
+# The Python blocks, whose golden this is: the run is chaotic (the torques bang between ±ū and
+# Θ̂ winds up), a rounding-level difference, such as the C++ backends' order of operations,
+# grows to 1e-2 rad within 0.3 s.
 backend: python
 trajectory:
   center: [0.6848, 0.0964, 0.4924]

@@ -35,6 +35,27 @@ MAX_CHECK_POINTS = 2000
 REACH_TOL = 1e-6
 
 
+def resolve_backend(backend: str) -> tuple[str, str | None]:
+    """The backend a scenario's ``backend`` runs on, and why when it is not the one named:
+    ``fastest`` is ``compiled`` where a C compiler is found (:func:`compiler`), else
+    ``fused``, with a one-line note saying so; any other is itself.
+
+    Args:
+        backend: the scenario's ``backend`` field.
+
+    Returns:
+        (the backend to build, the note or None).
+    """
+    if backend != "fastest":
+        return backend, None
+    if compiler() is not None:
+        return "compiled", None
+    return "fused", (
+        "backend: fastest runs on fused: no C compiler found for compiled (cc, gcc or clang "
+        "on the PATH, or $CC)"
+    )
+
+
 def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
     """The checks that need the arm or the machine: the backend they allow (``compiled``
     needs a C compiler), each list's size, p <= n, the start away from a singularity. An empty
@@ -43,8 +64,9 @@ def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
 
     Raises :class:`ScenarioError`, one line naming the field.
     """
-    robot.check_backend(scenario.backend)
-    if scenario.backend == "compiled" and compiler() is None:
+    backend, _ = resolve_backend(scenario.backend)
+    robot.check_backend(backend)
+    if backend == "compiled" and compiler() is None:
         raise ScenarioError(not_allowed("backend", scenario.backend, NO_COMPILER))
     if not scenario.actuator.u_max:  # [] takes the URDF's effort limits (refused where missing)
         scenario.actuator.u_max = robot.effort_limits(field="actuator.u_max")
@@ -136,5 +158,8 @@ def assumption_warnings(scenario: Scenario, robot: RobotModel | None = None) -> 
 
 
 def pre_run_warnings(scenario: Scenario, robot: RobotModel | None = None) -> list[str]:
-    """Every warning about a valid scenario: conditions (20)-(21), Assumption 2, reach."""
-    return condition_warnings(scenario) + assumption_warnings(scenario, robot)
+    """Every warning about a valid scenario: the backend ``fastest`` falls back to (no C
+    compiler), conditions (20)-(21), Assumption 2, reach."""
+    note = resolve_backend(scenario.backend)[1]
+    first = [note] if note else []
+    return first + condition_warnings(scenario) + assumption_warnings(scenario, robot)

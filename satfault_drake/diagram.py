@@ -54,7 +54,7 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from satfault_drake.checks import check_against_robot
+from satfault_drake.checks import check_against_robot, resolve_backend
 from satfault_drake.robot import RobotModel, add_robot
 from satfault_drake.scenario import FUSED_BACKENDS, Scenario
 from satfault_drake.systems import (
@@ -174,7 +174,7 @@ def build_diagram(scenario: Scenario, robot: RobotModel | None = None) -> BuiltD
     plant.SetDefaultPositions(np.asarray(scenario.initial.q, dtype=float))
     law = LAWS[scenario.controller.law]
     period = sample_period(scenario.time_model)
-    backend = scenario.backend
+    backend, _ = resolve_backend(scenario.backend)  # (fastest: compiled, or fused)
 
     def declare(module: ModuleType) -> Block:
         wanted = inspect.signature(module.declare).parameters

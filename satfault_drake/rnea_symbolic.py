@@ -39,7 +39,7 @@ from collections.abc import Callable
 import numpy as np
 import pydrake.symbolic as sym
 
-from satfault_drake.rnea_regressor import NewtonEulerModel, _skew
+from satfault_drake.rnea_regressor import NewtonEulerModel
 
 # A constant of a joint's fixed transforms counts as zero below this (rpy angles of ±π/2 give
 # 6e-17 where the rotation has an exact zero).
@@ -116,7 +116,10 @@ class _Store:
 
     def make(self, items: dict[tuple, tuple[list[tuple], Callable[[], np.ndarray]]]) -> None:
         """Makes ``items`` (item -> (the items it reads, how to make it)), in waves."""
-        todo = {k: v for k, v in items.items() if k not in self.values}
+        with np.errstate(all="ignore"):  # Drake's arithmetic raises numpy's "invalid" flag
+            self._make({k: v for k, v in items.items() if k not in self.values})
+
+    def _make(self, todo: dict[tuple, tuple[list[tuple], Callable[[], np.ndarray]]]) -> None:
         while todo:
             ready = [k for k, (deps, _) in todo.items() if all(d in self.values for d in deps)]
             if not ready:
@@ -137,6 +140,18 @@ class _Store:
 
 
 _SIMPLE = (sym.ExpressionKind.Var, sym.ExpressionKind.Constant)
+
+
+def _quiet(method: Callable) -> Callable:
+    """The method with numpy's floating-point flags ignored (Drake's symbolic arithmetic
+    raises "invalid")."""
+
+    def quiet(*args: object, **kwargs: object) -> object:
+        with np.errstate(all="ignore"):
+            return method(*args, **kwargs)
+
+    quiet.__doc__ = method.__doc__
+    return quiet
 
 
 class StagedNewtonEuler:
@@ -247,6 +262,7 @@ class StagedNewtonEuler:
 
     # ---- the regressor -------------------------------------------------------------------
 
+    @_quiet
     def regressor(
         self, ops: object, q: np.ndarray, v: np.ndarray, b: np.ndarray, a: np.ndarray
     ) -> np.ndarray:
@@ -338,6 +354,7 @@ class StagedNewtonEuler:
 
     # ---- kinematics ----------------------------------------------------------------------
 
+    @_quiet
     def kinematics(
         self, ops: object, q: np.ndarray, v: np.ndarray, body: int, point: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -358,7 +375,18 @@ class StagedNewtonEuler:
             [("pose", body)],
             lambda: self._o(store, body) + _matvec(self._R(store, body), point),
         )
+        items["J", body] = (
+            [("x", body), *(("V", k) for k in chain)],
+            lambda: np.concatenate([a.ravel() for a in self._jacobians(store, body, chain)]),
+        )
         store.make(items)
+        J, Jd = store["J", body][: 3 * n].reshape(3, n), store["J", body][3 * n :].reshape(3, n)
+        return np.array([_expr(e) for e in store["x", body]]), J, Jd
+
+    def _jacobians(
+        self, store: _Store, body: int, chain: list[int]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        n = self.n
         x = store["x", body]
         Vb = store["V", body]
         x_dot = Vb[3:] + _cross(Vb[:3], x)
@@ -379,27 +407,25 @@ class StagedNewtonEuler:
                 col, dcol = z, zd
             J[:, i] = [_expr(e) for e in col]
             Jd[:, i] = [_expr(e) for e in dcol]
-        return np.array([_expr(e) for e in x]), J, Jd
+        return J, Jd
 
     # ---- the mass matrix -----------------------------------------------------------------
 
+    @_quiet
     def mass_matrix(self, ops: object, q: np.ndarray) -> np.ndarray:
         """M(q), n×n, at the model's (the URDF's) inertias, by composite rigid bodies."""
         n = self.n
         store = self._store(ops, q)
         items = self._pose_items(q, store)
-        for k in range(n):
+        for k in range(n):  # Iᶜ_k = [I (6 entries), h]; its mass is a number
             items["Ic", k] = (
                 [("pose", k)] + [("Ic", c) for c in self.children[k]],
                 lambda k=k: (
                     self._world_inertia(store, k)
-                    + sum((store["Ic", c] for c in self.children[k]), np.zeros((6, 6)))
+                    + sum((store["Ic", c] for c in self.children[k]), np.zeros(9))
                 ),
             )
-            items["U", k] = (
-                [("Ic", k), ("S", k)],
-                lambda k=k: _matvec(store["Ic", k], store["S", k]),
-            )
+            items["U", k] = ([("Ic", k), ("S", k)], lambda k=k: self._times(store, k))
         store.make(items)
         M = np.empty((n, n), dtype=object)
         M[:] = sym.Expression(0.0)
@@ -409,23 +435,39 @@ class StagedNewtonEuler:
                 M[i, j] = M[j, i] = _expr(_dot(store["S", i], U))
         return M
 
+    def _composite_mass(self, k: int) -> float:
+        return float(self.pi[k, 0]) + sum(self._composite_mass(c) for c in self.children[k])
+
+    def _times(self, store: _Store, k: int) -> np.ndarray:
+        """Iᶜ_k S_k = [I s_ω + h × s_v; m s_v − h × s_ω]."""
+        Ic, S = store["Ic", k], store["S", k]
+        xx, yy, zz, xy, xz, yz = Ic[:6]
+        inertia = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=object)
+        h, sw, sv = Ic[6:], S[:3], S[3:]
+        m = self._composite_mass(k)
+        return np.concatenate([_matvec(inertia, sw) + _cross(h, sv), m * sv - _cross(h, sw)])
+
     def _world_inertia(self, store: _Store, k: int) -> np.ndarray:
-        """Body k's spatial inertia about the world origin, in world coordinates (6×6)."""
-        Rk, ok = self._R(store, k), self._o(store, k)
-        m, h, inertia = self.pi[k, 0], self.pi[k, 1:4], self.pi[k, 4:]
-        Ixx, Iyy, Izz, Ixy, Ixz, Iyz = inertia
+        """Body k's rotational inertia about the world origin and first moment, in world
+        coordinates: [Ixx, Iyy, Izz, Ixy, Ixz, Iyz, h] with h = R h_B + m o and
+        I = R I_O Rᵀ − m[o]×[o]× − [o]×[R h_B]× − [R h_B]×[o]× (the body's I_O, h_B about its
+        origin, in its frame)."""
+        R, o = self._R(store, k), self._o(store, k)
+        m, hb = float(self.pi[k, 0]), _clean(self.pi[k, 1:4])
+        Ixx, Iyy, Izz, Ixy, Ixz, Iyz = _clean(self.pi[k, 4:])
         I_O = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
-        H = _skew(np.asarray(h, dtype=float))
-        body = np.block([[I_O, H], [H.T, m * np.eye(3)]])
-        X = np.zeros((6, 6), dtype=object)  # ᵏX_W = [[Rᵀ, 0], [−Rᵀ[o]×, Rᵀ]]
-        Rt = Rk.T
-        X[:3, :3] = Rt
-        X[3:, 3:] = Rt
-        o_skew = np.array(
-            [[0.0, -ok[2], ok[1]], [ok[2], 0.0, -ok[0]], [-ok[1], ok[0], 0.0]], dtype=object
-        )
-        X[3:, :3] = -_matmul(Rt, o_skew)
-        return _matmul(X.T, _matmul(_clean(body).astype(object), X))
+        T = _matmul(R, I_O.astype(object))
+        Rt = R.T
+        hr = _matvec(R, hb)
+        # [a]×[b]× = b aᵀ − (a·b) 1
+        oh, oo = _dot(o, hr), _dot(o, o)
+        entries = []
+        for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
+            value = _dot(T[i], Rt[:, j]) - m * o[j] * o[i] - hr[i] * o[j] - o[i] * hr[j]
+            if i == j:
+                value = value + m * oo + 2.0 * oh
+            entries.append(value)
+        return np.concatenate([np.array(entries, dtype=object), hr + m * o])
 
 
 def _sin_cos(e: object) -> np.ndarray:

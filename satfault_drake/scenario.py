@@ -45,7 +45,7 @@ LAWS = ("ideal", "aux", "proposed")
 QR_DDOT_FORMS = ("exact", "paper")
 SIGN_FUNCTIONS = ("sgn", "tanh")
 TIME_MODELS = ("continuous", "sampled")
-BACKENDS = ("symbolic", "python", "fused", "compiled")
+BACKENDS = ("symbolic", "python", "fused", "compiled", "fastest")
 # The backends that fuse the controller's blocks into one system (systems/fused.py).
 FUSED_BACKENDS = ("fused", "compiled")
 # At most this many logged samples (duration / log_period): the log is held in memory.
@@ -584,8 +584,10 @@ class Scenario:
     # stepping through a block); `fused`, the controller's blocks composed into a few
     # SymbolicVectorSystems (one system, not one per block, for sweeps and benchmarks);
     # `compiled`, the fused loop compiled to machine code by the machine's C compiler when the
-    # diagram is built (fastest; needs cc, gcc or clang). All are generated from each block's
-    # one declaration (systems/block.py).
+    # diagram is built (fastest; needs cc, gcc or clang); `fastest`, compiled where a C
+    # compiler is found, else fused (with a one-line warning). All are generated from each
+    # block's one declaration (systems/block.py), for every arm (the Newton–Euler arms' from
+    # their staged regressor, rnea_symbolic.py).
     backend: str = "symbolic"
     # Simulated duration [s].
     duration: float = 30.0

@@ -102,6 +102,9 @@ COMPILED_RUNS = (
     "touch_proposed_hardware",
     "touch_proposed_sat_fault",
     "two_link_identify_excitation",
+    # the 6- and 7-joint arms (their staged Newton–Euler regressor)
+    "ur5e_proposed_sat_fault",
+    "iiwa14_proposed_sat_fault",
 )
 # The overrides of those runs, and of the suite's other long runs of a scenario
 # (tests/test_mass_scale.py): the compiled backend, or none without a C compiler.

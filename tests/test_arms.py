@@ -388,20 +388,6 @@ def test_package_paths_resolve_a_users_package_and_refuse_a_folder_that_is_not_o
     assert loaded.actuator.u_max == [10.0]
 
 
-def test_the_symbolic_backend_is_refused_for_a_newton_euler_arm_in_one_line(tmp_path):
-    r = satfault(
-        "run",
-        "diagrams/iiwa14_proposed_sat_fault.yaml",
-        "--set",
-        "backend=symbolic",
-        "--out",
-        tmp_path / "x",
-    )
-    assert r.returncode == 2
-    assert_one_line_error(r.stderr, "backend: 'symbolic' is not allowed", "backend: python")
-    assert not (tmp_path / "x").exists()
-
-
 def test_newton_euler_refuses_a_free_body_in_one_line():
     from pydrake.multibody.plant import MultibodyPlant
 

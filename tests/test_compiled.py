@@ -121,20 +121,22 @@ def test_a_failing_compiler_stops_the_run_in_one_line_before_anything_is_written
     assert not out.exists()
 
 
-def test_the_loop_and_its_readouts_are_one_compile(monkeypatch):
+def test_the_loop_is_one_optimized_compile_and_its_readouts_another(monkeypatch):
     sources = []
     original = compiled.compile_library
 
-    def counted(source, entry_points=()):  # noqa: ANN001, ANN202
-        sources.append(source)
-        return original(source, entry_points)
+    def counted(source, entry_points=(), flags=compiled.CFLAGS):  # noqa: ANN001, ANN202
+        sources.append((source, flags))
+        return original(source, entry_points, flags)
 
     monkeypatch.setattr(compiled, "compile_library", counted)
     over = {"backend": "compiled", "controller.gains.K": 101.0}  # a source not yet compiled
     build_diagram(load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides=over))
-    assert len(sources) == 1  # the loop, the log's readout and J's, in one library
-    assert sources[0].count("void hot(") == 1
-    assert len(re.findall(r"void readout\d+\(", sources[0])) == 2
+    assert [flags for _, flags in sources] == [compiled.CFLAGS, compiled.READOUT_CFLAGS]
+    (loop, _), (readouts, _) = sources
+    assert loop.count("void hot(") == 1 and "readout" not in loop
+    assert len(re.findall(r"void readout\d+\(", readouts)) == 2  # the log's and J's
+    assert "void hot(" not in readouts
 
 
 def test_a_library_is_compiled_once_per_process():

@@ -150,11 +150,10 @@ def test_the_run_guard_stops_a_discrete_loop_between_its_advances(backend):
     assert 0 < result.summary["t_end"] < 3.0
 
 
-# The scenarios the fused backend can run (an arm of at most 3 joints: the symbolic regressor):
-# each against its golden, the paper's two headline runs over their whole 30 s, the others over
-# their first 3 s, the Touch with its device effects (the friction: about 50 evaluations per
-# 1 ms sample) over its first second (their goldens' whole length, or the compiled runs', is
-# test_golden's).
+# The scenarios the fused backend can run (every one): each against its golden, the paper's
+# two headline runs over their whole 30 s, the others over their first 3 s, the Touch with its
+# device effects (the friction: about 50 evaluations per 1 ms sample) over its first second
+# (their goldens' whole length, or the compiled runs', is test_golden's).
 FUSED_GOLDEN = {
     "touch_law2_hardware": 1.0,
     "touch_proposed_hardware": 1.0,
@@ -168,6 +167,12 @@ FUSED_GOLDEN = {
     "touch_law2_saturation": 3.0,
     "touch_identify_excitation": 3.0,
     "two_link_identify_excitation": 3.0,
+    # The 6- and 7-joint arms (their staged Newton–Euler regressor): the stiff start, where
+    # the saturation's torques take the integrator's smallest steps.
+    "ur5e_proposed_sat_fault": 0.3,
+    "iiwa14_proposed_sat_fault": 0.3,
+    # law (2), chaotic: rounding-level differences grow to 1e-2 rad by 0.3 s
+    "iiwa14_law2_sat_fault": 0.2,
 }
 
 
@@ -200,21 +205,23 @@ def test_every_scenario_the_fused_backend_can_run_is_in_its_golden_test(backend)
     assert runnable == set(FUSED_GOLDEN)
 
 
-@pytest.mark.parametrize("backend", ["fused", "compiled"])
-def test_the_fused_backend_is_refused_for_an_arm_with_a_numeric_regressor(tmp_path, backend):
-    """The 7-joint arm's regressor is Newton–Euler (numeric): one line, exit 2, nothing run."""
-    import subprocess
-    import sys
+@pytest.mark.parametrize("backend", ["symbolic", "fused", "compiled"])
+def test_a_regressor_without_a_symbolic_form_is_refused_on_the_cpp_backends(backend):
+    """Every regressor of the package has a symbolic form (the Newton–Euler one its staged
+    recursion); one that has none (``symbolic = False``) runs on the python backend only."""
+    from satfault_drake.robot import Regressor, RobotModel
+    from satfault_drake.scenario import ScenarioError
 
-    out = tmp_path / "run"
-    proc = subprocess.run(
-        [sys.executable, "-m", "satfault_drake", "run", "iiwa14_proposed_sat_fault",
-         "--set", f"backend={backend}", "--out", str(out)],
-        capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.strip().splitlines() == [
-        f"satfault: error: backend: '{backend}' is not allowed for this arm (n = 7 joints); its "
-        "regressor is numeric (Newton–Euler): use backend: python"
-    ]
-    assert not out.exists()
+    robot = RobotModel(load_scenario(scenario_path("fig3_proposed_sat_fault")).robot)
+
+    class Numeric(Regressor):
+        symbolic = False
+
+    robot.regressor = Numeric()
+    robot.check_backend("python")
+    with pytest.raises(ScenarioError) as error:
+        robot.check_backend(backend)
+    assert str(error.value) == (
+        f"backend: {backend!r} is not allowed for this arm (n = 2 joints); its regressor is "
+        "numeric: use backend: python"
+    )

@@ -18,12 +18,11 @@ from satfault_drake.simulate import run_simulation
 
 NAMES = golden.scenario_names(DIAGRAMS)
 GOLDEN = ROOT / "tests" / "golden"
-# The 6- and 7-joint arms run with the Python blocks, minutes for 30 s, and the Touch with its
-# device effects is slow too: the suite checks the first seconds of their goldens (the whole
-# run: `satfault golden NAME`), the Touch's whole run where it is computed compiled (below).
+# The Touch with its device effects is slow: the suite checks the first seconds of its
+# goldens (the whole run: `satfault golden NAME`), its whole run where it is computed compiled
+# (below).
 SHORT_S = {
-    "ur5e_proposed_sat_fault": 3.0,
-    "iiwa14_proposed_sat_fault": 3.0,
+    # law (2) on the 7-joint arm, chaotic: its golden is the Python blocks', its scenario's
     "iiwa14_law2_sat_fault": 2.5,
     # The Touch with its device effects: the friction's tanh and the noisy command take about
     # 16 integrator steps per 1 ms sample.
@@ -34,7 +33,14 @@ SHORT_S = {
 # compiler is found): their whole run against the golden, and the default backend's first
 # seconds too (DEFAULT_BACKEND_S, or as given here).
 DEFAULT_BACKEND_S = 5.0
-DEFAULT_BACKEND_PREFIX_S = {"touch_law2_hardware": 1.0, "touch_proposed_hardware": 1.0}
+DEFAULT_BACKEND_PREFIX_S = {
+    "touch_law2_hardware": 1.0,
+    "touch_proposed_hardware": 1.0,
+    # the 6- and 7-joint arms on the symbolic backend: their stiff start (the integrator's
+    # smallest steps, under the saturation's torques)
+    "ur5e_proposed_sat_fault": 0.3,
+    "iiwa14_proposed_sat_fault": 0.3,
+}
 
 
 def test_every_scenario_has_a_golden_and_they_are_small():

@@ -396,11 +396,17 @@ def compile_library(
     return loaded
 
 
-def _cache_paths(key: str) -> tuple[Path, Path]:
-    """(the library, its SHA-256) of a cache entry."""
+def kernel_cache_dir() -> Path:
+    """The folder of the compiled libraries: ``kernels/`` in the regressors' cache folder
+    (:func:`satfault_drake.urdf_regressor.cache_dir`)."""
     from satfault_drake.urdf_regressor import cache_dir
 
-    folder = cache_dir() / "kernels"
+    return cache_dir() / "kernels"
+
+
+def _cache_paths(key: str) -> tuple[Path, Path]:
+    """(the library, its SHA-256) of a cache entry."""
+    folder = kernel_cache_dir()
     return folder / f"kernel-{key[:40]}.so", folder / f"kernel-{key[:40]}.sha256"
 
 

@@ -5,12 +5,15 @@ symbolic variables (one vector per input port) and makes of the expressions a
 ``SymbolicVectorSystem`` that Drake evaluates in C++, with no Python call per evaluation, in a
 small Diagram with the same named ports as the block's Python form, so both are wired by the
 same code. Values the equation shares (:class:`~satfault_drake.ops.StagedOps`) are evaluated
-once, in stages, each by its own system. Every system of a block (each stage's and the last
-one's, with the Multiplexer in front of each and a Demultiplexer behind the last) sits in the
-block's one Diagram, not in a Diagram of its own: each level of nesting is more ports whose
-caches Drake invalidates at every change of state and time, and one level fewer made an
-evaluation of the fig3 diagram about 11 % cheaper, its runs 9–18 % faster, the values the same
-bit for bit (README, Performance).
+once, in stages, each by its own system, in a chain: each stage's system is fed by the one
+before it, and passes on, with its own values, only the variables a later one reads (a
+symbolic system costs about as much per variable it is fed as per node it evaluates; a
+7-joint arm's regressor is a dozen stages of a few hundred values). Every system of a block
+(each stage's and the last one's, with the Multiplexer in front of the first and a
+Demultiplexer behind the last) sits in the block's one Diagram, not in a Diagram of its own:
+each level of nesting is more ports whose caches Drake invalidates at every change of state
+and time, and one level fewer made an evaluation of the fig3 diagram about 11 % cheaper, its
+runs 9–18 % faster, the values the same bit for bit (README, Performance).
 
 A state starts at x(0) = x0 without any context set-up: the system's state is z = x − x0,
 whose default is 0, and the equation sees x = z + x0. A sampled state or a timed switch is held
@@ -162,39 +165,50 @@ def _add_block(
 
     ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
     expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
-    order, each by its own system fed by the block's inputs and the earlier stages. A system
+    order, each by its own system: a chain, the first fed by the block's inputs, each passing
+    on, with its own values, those of its inputs that a later system reads (a symbolic
+    system's cost grows with the variables it is fed, so each is fed only those). A system
     without state gets a constant one when ``constant`` (a diagram with continuous state).
     """
     exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
-    earlier: list[tuple[str, np.ndarray, object]] = []  # (port name, variables, source port)
-
-    def and_earlier() -> Inputs:  # the block's inputs and the stages computed so far
-        read = Inputs()
-        read.ports = list(inputs.ports) + [(n, v) for n, v, _ in earlier]
-        return read
-
-    for k, (variables, exprs) in enumerate(stages or []):
+    options = dict(time=time, constant=constant)
+    if not stages:
         ins, outs = _symbolic_system(
-            builder,
-            f"{name}_stage{k}",
-            and_earlier(),
-            [("value", exprs)],
-            time=time,
-            constant=constant,
+            builder, f"{name}_math", inputs, outputs, state=state, dynamics=dynamics, **options
         )
-        _wire(builder, ins, inputs, earlier, exported)
-        earlier.append((f"stage{k}", variables, outs["value"]))
+        for port_name, _ in inputs.ports:
+            exported[port_name].append(ins[port_name])
+        return exported, {port_name: outs[port_name] for port_name, _ in outputs}
+    # The variables each system of the chain must pass on: those read after it.
+    last = [as_expression(e) for _, e in outputs for e in np.asarray(e, dtype=object).ravel()]
+    last += [as_expression(e) for e in (dynamics if dynamics is not None else [])]
+    read = {v.get_id() for e in last for v in e.GetVariables()}
+    later: list[set[int]] = []
+    for _, exprs in reversed(stages):
+        later.append(set(read))
+        read |= {v.get_id() for e in exprs for v in e.GetVariables()}
+    later.reverse()
+    feed, source = inputs, None
+    carried = [v for _, variables in inputs.ports for v in variables]
+    for k, (variables, exprs) in enumerate(stages):
+        kept = [v for v in carried if v.get_id() in later[k]]
+        values = np.concatenate([expressions(np.array(kept, dtype=object)), exprs])
+        ins, outs = _symbolic_system(
+            builder, f"{name}_stage{k}", feed, [("value", values)], **options
+        )
+        if source is None:
+            for port_name, _ in inputs.ports:
+                exported[port_name].append(ins[port_name])
+        else:
+            builder.Connect(source, ins["carried"])
+        carried = kept + list(variables)
+        feed = Inputs()
+        feed.ports = [("carried", np.array(carried, dtype=object))]
+        source = outs["value"]
     ins, outs = _symbolic_system(
-        builder,
-        f"{name}_math",
-        and_earlier(),
-        outputs,
-        state=state,
-        dynamics=dynamics,
-        time=time,
-        constant=constant,
+        builder, f"{name}_math", feed, outputs, state=state, dynamics=dynamics, **options
     )
-    _wire(builder, ins, inputs, earlier, exported)
+    builder.Connect(source, ins["carried"])
     return exported, {port_name: outs[port_name] for port_name, _ in outputs}
 
 
@@ -206,15 +220,6 @@ def _export(builder: DiagramBuilder, targets: dict[str, list], outputs: dict) ->
             builder.ConnectInput(port_name, port)
     for port_name, port in outputs.items():
         builder.ExportOutput(port, port_name)
-
-
-def _wire(
-    builder: DiagramBuilder, ins: dict, inputs: Inputs, earlier: list, exported: dict
-) -> None:
-    for port_name, _ in inputs.ports:
-        exported[port_name].append(ins[port_name])
-    for port_name, _, source in earlier:
-        builder.Connect(source, ins[port_name])
 
 
 def _symbolic_system(
