@@ -4,7 +4,10 @@
 # has no transmissions, so base_link welds it and actuate: all_joints adds the actuators.
 # Task: the tool flange's position, p = 3 < n = 6, q̇r = J⁺(Ẋ^d − λe), J⁺ = Jᵀ(JJᵀ)⁻¹, the
 # exact q̈r. The regressor is the Newton–Euler one (30 base parameters, rnea_regressor.py),
-# staged per link for the C++ backends (rnea_symbolic.py): the default backend, symbolic.
+# staged per link for the C++ backends (rnea_symbolic.py).
+# Backend python: the arm's composed C++ blocks (symbolic) evaluate its expressions node by
+# node, and cost about twice the Python blocks' numpy per evaluation; --set
+# backend=compiled (or fastest) runs the 30 s in seconds.
 # ū: the datasheet's 150/28 N·m lowered so that the start saturates on joints 1, 3 and 4
 # (|τ_applied| reaches 10, 35 and 4 N·m in the first 0.3 s) while gravity along the path
 # stays within (1 − δ)ū (joint 2 needs up to 46 N·m, joint 3 up to 23).
@@ -24,6 +27,7 @@ robot:
   regressor: from_urdf
   base_link: base_link
   actuate: all_joints
+backend: python
 trajectory:
   center: [0.6132, 0.2138, 0.4743]
   rate: [0.0, 0.0, 0.0]

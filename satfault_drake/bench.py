@@ -492,24 +492,39 @@ ARM_SCENARIOS = (
 )
 
 
-def arm_cost_row(scenario: Any, *, evaluations: int = 2000, run: bool = True) -> dict[str, Any]:
-    """n, w, the regressor's cold build [s], µs per Y call, and (``run``) a run's cost.
+# The backends of the cost table: the Python blocks (numpy), the composed C++ blocks (the
+# default), the compiled loop (left out, said on stderr, without a C compiler).
+ARM_BACKENDS = ("python", "symbolic", "compiled")
+
+
+def arm_cost_row(
+    scenario: Any, *, evaluations: int = 2000, run: bool = True, repeats: int = 1
+) -> dict[str, Any]:
+    """n, w, the regressor's cold build [s], µs per Y call, and (``run``) a run's cost, on
+    ``scenario.backend``.
 
     The cold build (the RobotModel: URDF, plant, regressor; imports apart) is timed in a fresh
     regressor cache (the symbolic regressor of an arm of up
-    to three joints is otherwise read from disk); µs per Y is the best of 3 × ``evaluations``
-    calls of ``RobotModel.Y`` at one random state (numbers, what ``backend: python`` calls);
+    to three joints is otherwise read from disk). µs per Y is the best of 3 × ``evaluations``
+    calls of the backend's regressor at one random state: ``RobotModel.Y`` (numbers, what
+    ``backend: python`` calls), the regressor block's C++ systems (``symbolic``), or its
+    expressions compiled to one C function (``compiled``, :func:`compiled_regressor`). With
+    ``backend: compiled`` the diagram's build is timed twice in a fresh cache folder: cold
+    (code generation and compile) and again with the library on disk (a new process's).
     µs per derivative evaluation is the run's wall time over its derivative evaluations
-    (integrator and loggers included, as in the bench table).
+    (integrator and loggers included, as in the bench table), the median of ``repeats`` runs.
     """
     import os
     import tempfile
 
     import satfault_drake.rnea_regressor  # noqa: F401  (its imports, scipy, timed apart)
     import satfault_drake.urdf_regressor as urdf_regressor
+    from satfault_drake.diagram import build_diagram
     from satfault_drake.robot import RobotModel
     from satfault_drake.simulate import run_simulation
+    from satfault_drake.systems import compiled
 
+    builds: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as cache:
         before = os.environ.get("SATFAULT_CACHE_DIR")
         os.environ["SATFAULT_CACHE_DIR"] = cache
@@ -518,6 +533,12 @@ def arm_cost_row(scenario: Any, *, evaluations: int = 2000, run: bool = True) ->
             start = time.perf_counter()
             robot = RobotModel(scenario.robot)
             build_s = time.perf_counter() - start
+            if scenario.backend == "compiled":
+                for kind in ("cold", "cached"):
+                    compiled._LIBRARIES.clear()  # (a new process: the disk cache only)
+                    start = time.perf_counter()
+                    build_diagram(scenario, RobotModel(scenario.robot))
+                    builds[kind] = time.perf_counter() - start
         finally:
             urdf_regressor.clear_memory_cache()
             if before is None:
@@ -526,11 +547,12 @@ def arm_cost_row(scenario: Any, *, evaluations: int = 2000, run: bool = True) ->
                 os.environ["SATFAULT_CACHE_DIR"] = before
     rng = np.random.default_rng(0)
     q, v, b, a = rng.normal(size=(4, robot.n))
+    call = _regressor_call(robot, scenario.backend)
     per_call = []
     for _ in range(3):
         start = time.perf_counter()
         for _ in range(evaluations):
-            robot.Y(q, v, b, a)
+            call(q, v, b, a)
         per_call.append((time.perf_counter() - start) / evaluations)
     row: dict[str, Any] = {
         "scenario": scenario.name,
@@ -541,14 +563,18 @@ def arm_cost_row(scenario: Any, *, evaluations: int = 2000, run: bool = True) ->
         "cold_build_s": build_s,
         "us_per_Y": 1e6 * min(per_call),
     }
+    if builds:
+        row.update(diagram_cold_build_s=builds["cold"], diagram_cached_build_s=builds["cached"])
     if run:
-        result = run_simulation(scenario)
-        s = result.summary
+        results = [run_simulation(scenario).summary for _ in range(max(1, repeats))]
+        s = sorted(results, key=lambda r: r["wall_s"])[len(results) // 2]  # the median
         evals = s["stats"]["num_derivative_evaluations"]
         row.update(
             duration=scenario.duration,
             status=s["status"],
+            repeats=len(results),
             wall_s=s["wall_s"],
+            wall_s_all=[r["wall_s"] for r in results],
             realtime_factor=s["realtime_factor"],
             derivative_evaluations=evals,
             us_per_derivative=1e6 * s["wall_s"] / max(evals, 1),
@@ -557,42 +583,109 @@ def arm_cost_row(scenario: Any, *, evaluations: int = 2000, run: bool = True) ->
     return row
 
 
+def _regressor_call(robot: Any, backend: str) -> Callable[..., Any]:
+    """Y(q, v, b, a) as the backend computes it (see :func:`arm_cost_row`)."""
+    if backend in ("symbolic", "fused"):
+        from satfault_drake.systems import regressor
+        from satfault_drake.systems.symbolic import symbolic_system
+
+        diagram = symbolic_system(regressor.declare(robot), continuous=False)
+        context = diagram.CreateDefaultContext()
+        ports = [diagram.GetInputPort(k) for k in ("state", "qr_dot", "qr_ddot")]
+        out = diagram.GetOutputPort("Y")
+
+        def cpp(q: np.ndarray, v: np.ndarray, b: np.ndarray, a: np.ndarray) -> np.ndarray:
+            for port, value in zip(ports, (np.concatenate([q, v]), b, a), strict=True):
+                port.FixValue(context, value)
+            return out.Eval(context)
+
+        return cpp
+    if backend == "compiled":
+        kernel, m, p = compiled_regressor(robot)
+        u, y = np.zeros(m), np.zeros(p)
+        n = robot.n
+
+        def machine(q: np.ndarray, v: np.ndarray, b: np.ndarray, a: np.ndarray) -> np.ndarray:
+            u[:n], u[n : 2 * n], u[2 * n : 3 * n], u[3 * n :] = q, v, b, a
+            kernel(u, 0.0, y)
+            return y
+
+        return machine
+    return robot.Y
+
+
+def compiled_regressor(robot: Any) -> tuple[Callable[..., Any], int, int]:
+    """The regressor block's expressions (staged: each stage once) as one compiled C
+    function ``f(u, t, y)``, u = (q, q̇, q̇r, q̈r), y = Y row-major; with its sizes."""
+    import pydrake.symbolic as sym
+
+    from satfault_drake.ops import StagedOps, as_expression, expressions
+    from satfault_drake.systems import compiled, regressor
+
+    block = regressor.declare(robot)
+    n = robot.n
+    ops = StagedOps("Y")
+    state, b, a = (sym.MakeVectorVariable(size, k) for k, size in block.inputs.items())
+    with np.errstate(all="ignore"):
+        u = {"state": expressions(state), "qr_dot": expressions(b), "qr_ddot": expressions(a)}
+        Y = block.equation(ops, u, None, None)[0]["Y"]
+    inputs = [*state, *b, *a]
+    levels = [list(zip(variables, values, strict=True)) for variables, values in ops.stages]
+    outputs = [as_expression(e) for e in np.asarray(Y).ravel()]
+    source = compiled.c_source(inputs, sym.Variable("t"), levels, outputs, "regressor_y")
+    library = compiled.compile_library(source, [("regressor_y", 4 * n, len(outputs))])
+    return compiled.kernel(library, "regressor_y", 4 * n, len(outputs)), 4 * n, len(outputs)
+
+
 def arm_cost_table(
     diagrams: Path,
     *,
     run: bool = True,
     overrides: dict[str, Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    backends: tuple[str, ...] = ARM_BACKENDS,
+    repeats: int = 1,
+    scenarios: tuple[str, ...] = ARM_SCENARIOS,
 ) -> list[dict[str, Any]]:
-    """:func:`arm_cost_row` of each of :data:`ARM_SCENARIOS` in the folder ``diagrams``, with
-    ``overrides`` (``--set``) applied to each scenario."""
+    """:func:`arm_cost_row` of each of ``scenarios`` (:data:`ARM_SCENARIOS`) in the folder
+    ``diagrams`` on each of ``backends``, with ``overrides`` (``--set``) applied to each
+    scenario; ``repeats`` runs per row (the median kept)."""
     from satfault_drake.scenario import load_scenario
 
     rows = []
-    for name in ARM_SCENARIOS:
-        if progress is not None:
-            progress(f"{name}: build and {'run' if run else 'regressor calls'}")
-        scenario = load_scenario(diagrams / f"{name}.yaml", overrides=overrides or {})
-        rows.append(arm_cost_row(scenario, run=run))
+    for name in scenarios:
+        for backend in backends:
+            if progress is not None:
+                what = "run" if run else "regressor calls"
+                progress(f"{name} ({backend}): build and {what}")
+            over = {**(overrides or {}), "backend": backend}
+            scenario = load_scenario(diagrams / f"{name}.yaml", overrides=over)
+            rows.append(arm_cost_row(scenario, run=run, repeats=repeats))
     return rows
 
 
 def format_arm_cost_table(rows: list[dict[str, Any]]) -> str:
     """The cost rows as the README's Markdown table."""
     lines = [
-        "| scenario | n | w | regressor | backend | cold build [s] | µs per Y | µs per derivative"
-        " | simulated [s] | run wall [s] | real-time factor |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| scenario | n | w | regressor | backend | cold build [s] | diagram build cold / "
+        "cached [s] | µs per Y | evaluations | µs per derivative | simulated [s] | run wall [s] "
+        "| real-time factor |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         run = (
-            f"{r['us_per_derivative']:.0f} | {r['duration']:g} | {r['wall_s']:.1f} | "
-            f"{r['realtime_factor']:.2f}"
+            f"{r['derivative_evaluations']} | {r['us_per_derivative']:.0f} | "
+            f"{r['duration']:g} | {r['wall_s']:.1f} | {r['realtime_factor']:.2f}"
             if "wall_s" in r
-            else "— | — | — | —"
+            else "— | — | — | — | —"
+        )
+        diagram = (
+            f"{r['diagram_cold_build_s']:.1f} / {r['diagram_cached_build_s']:.1f}"
+            if "diagram_cold_build_s" in r
+            else "—"
         )
         lines.append(
             f"| {r['scenario']} | {r['n']} | {r['w']} | {r['regressor']} | {r['backend']} | "
-            f"{r['cold_build_s']:.3f} | {r['us_per_Y']:.0f} | {run} |"
+            f"{r['cold_build_s']:.3f} | {diagram} | {r['us_per_Y']:.1f} | {run} |"
         )
     return "\n".join(lines)

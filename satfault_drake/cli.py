@@ -811,10 +811,26 @@ def make_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="time the Drake side only (no tight reference, no scipy ladder)",
     )
+    from satfault_drake import bench as bench_module
+
     bench.add_argument(
         "--arms",
         action="store_true",
-        help="the cost against the arm's size: the proposed run of arms of 2, 3, 6 and 7 joints",
+        help="the cost against the arm's size: the proposed run of arms of 2, 3, 6 and 7 joints, "
+        "on each of --backends",
+    )
+    bench.add_argument(
+        "--backends",
+        default=",".join(bench_module.ARM_BACKENDS),
+        metavar="NAME,...",
+        help="with --arms: the backends of its rows (default: %(default)s)",
+    )
+    bench.add_argument(
+        "--arm",
+        action="append",
+        default=[],
+        metavar="SCENARIO",
+        help="with --arms: only this arm's scenario (repeatable; default: every arm's)",
     )
     bench.add_argument("--out", required=True, metavar="FILE.json", help="the JSON report")
     bench.add_argument("--force", action="store_true", help="replace an existing --out file")
@@ -954,6 +970,7 @@ def _bench_arms(args: argparse.Namespace) -> int:
     """satfault bench --arms: the cost against the arm's size (README, "Arms of 6 and 7
     joints"): n, w, cold build, µs per regressor call, and each arm's proposed run."""
     from satfault_drake import bench
+    from satfault_drake.systems.compiled import NO_COMPILER, compiler
 
     if args.scenarios or args.full:
         raise CliError("--arms: not allowed with scenarios or --full; it runs its own arms")
@@ -966,8 +983,33 @@ def _bench_arms(args: argparse.Namespace) -> int:
     def progress(message: str) -> None:
         print(f"satfault bench: {message}", file=sys.stderr, flush=True)
 
-    rows = bench.arm_cost_table(bundled_dir(), overrides=overrides, progress=progress)
-    write_atomic(out, json.dumps({"arms": rows, "overrides": overrides}, indent=2) + "\n")
+    backends = tuple(b for b in args.backends.split(",") if b)
+    for name in backends:
+        if name not in bench.ARM_BACKENDS:
+            raise CliError(
+                f"--backends: {name!r} is not allowed; one of {', '.join(bench.ARM_BACKENDS)}"
+            )
+    for name in args.arm:
+        if name not in bench.ARM_SCENARIOS:
+            raise CliError(
+                f"--arm: {name!r} is not allowed; one of {', '.join(bench.ARM_SCENARIOS)}"
+            )
+    if "compiled" in backends and compiler() is None:
+        print(f"satfault bench: the compiled rows are left out: {NO_COMPILER}", file=sys.stderr)
+        backends = tuple(b for b in backends if b != "compiled")
+    repeats = 1 if args.repeats is None else args.repeats
+    if repeats < 1:
+        raise CliError(f"--repeats: {repeats} is not allowed; at least 1")
+    rows = bench.arm_cost_table(
+        bundled_dir(),
+        overrides=overrides,
+        progress=progress,
+        backends=backends,
+        repeats=repeats,
+        scenarios=tuple(args.arm) or bench.ARM_SCENARIOS,
+    )
+    report = {"arms": rows, "overrides": overrides, "machine": bench._machine()}
+    write_atomic(out, json.dumps(report, indent=2) + "\n")
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
 

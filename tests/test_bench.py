@@ -8,8 +8,10 @@ import json
 import pytest
 from conftest import satfault, scenario_path
 
-from satfault_drake.bench import SCIPY_RTOLS, count_callbacks
+from satfault_drake.bench import SCIPY_RTOLS, compiled_regressor, count_callbacks
+from satfault_drake.robot import RobotModel
 from satfault_drake.scenario import load_scenario
+from satfault_drake.systems.compiled import compiler
 
 
 def test_bench_reports_drake_against_scipy_at_equal_accuracy(tmp_path):
@@ -96,15 +98,42 @@ def test_bench_refuses_to_overwrite_a_report(tmp_path):
 
 def test_bench_arms_gives_the_cost_against_the_arms_size(tmp_path):
     out = tmp_path / "arms.json"
-    result = satfault("bench", "--arms", "--set", "duration=0.02", "--out", out)
+    result = satfault(
+        "bench", "--arms", "--backends", "symbolic", "--set", "duration=0.02", "--out", out
+    )
     assert result.returncode == 0, result.stderr
-    rows = json.loads(out.read_text())["arms"]
+    report = json.loads(out.read_text())
+    rows = report["arms"]
     assert [r["n"] for r in rows] == [2, 3, 3, 6, 7]
     assert all(r["status"] == "completed" and r["duration"] == 0.02 for r in rows)
+    assert all(r["backend"] == "symbolic" and r["us_per_Y"] > 0 for r in rows)
     assert [r["regressor"] for r in rows][-2:] == ["NewtonEulerRegressor"] * 2
-    assert "| iiwa14_proposed_sat_fault | 7 | 29 |" in result.stdout
+    assert "| iiwa14_proposed_sat_fault | 7 | 29 | NewtonEulerRegressor | symbolic |" in (
+        result.stdout
+    )
+    assert len(report["machine"]["load_average"]) == 3  # the machine's load, stated
     refused = satfault("bench", "--arms", "ideal", "--out", tmp_path / "x.json")
     assert refused.returncode == 2 and not (tmp_path / "x.json").exists()
+    unknown = satfault("bench", "--arms", "--backends", "gpu", "--out", tmp_path / "x.json")
+    assert unknown.returncode == 2 and "--backends: 'gpu' is not allowed" in unknown.stderr
+    assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
+def test_bench_arms_compiled_row_gives_the_compiled_regressor_and_the_cold_and_cached_build(
+    tmp_path,
+):
+    out = tmp_path / "arms.json"
+    result = satfault(
+        "bench", "--arms", "--arm", "fig3_proposed_sat_fault", "--backends", "python,compiled",
+        "--set", "duration=0.05", "--out", out,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    python, machine = json.loads(out.read_text())["arms"]
+    assert (python["backend"], machine["backend"]) == ("python", "compiled")
+    assert machine["us_per_Y"] > 0 and machine["derivative_evaluations"] > 0
+    assert machine["diagram_cold_build_s"] > 0 and machine["diagram_cached_build_s"] > 0
+    assert "diagram_cold_build_s" not in python
 
 
 def test_the_package_asks_for_one_blas_thread_unless_the_user_chose():
@@ -140,3 +169,18 @@ def test_a_discrete_plant_row_gives_its_error_against_the_continuous_plant():
     table = format_table({"import_s": 0.3, "repeats": 1, "rows": [row], "targets": [],
                           "machine": {"load_average": [0, 0, 0], "cpus": 2}})  # fmt: skip
     assert "(backend=fused, plant_time_step=0.001)" in table and "against the same run" in table
+
+
+@pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
+def test_the_benchs_compiled_regressor_is_the_numpy_one():
+    import numpy as np
+
+    robot = RobotModel(load_scenario(scenario_path("iiwa14_proposed_sat_fault")).robot)
+    kernel, m, p = compiled_regressor(robot)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q, v, b, a = rng.normal(size=(4, robot.n))
+        y = np.zeros(p)
+        kernel(np.concatenate([q, v, b, a]), 0.0, y)
+        want = robot.Y(q, v, b, a)
+        assert np.abs(y.reshape(want.shape) - want).max() <= 1e-12 * np.abs(want).max()

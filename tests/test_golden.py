@@ -36,8 +36,8 @@ DEFAULT_BACKEND_S = 5.0
 DEFAULT_BACKEND_PREFIX_S = {
     "touch_law2_hardware": 1.0,
     "touch_proposed_hardware": 1.0,
-    # the 6- and 7-joint arms on the symbolic backend: their stiff start (the integrator's
-    # smallest steps, under the saturation's torques)
+    # the 6- and 7-joint arms on their scenario's backend (python): their stiff start (the
+    # integrator's smallest steps, under the saturation's torques)
     "ur5e_proposed_sat_fault": 0.3,
     "iiwa14_proposed_sat_fault": 0.3,
 }
