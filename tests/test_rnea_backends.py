@@ -121,17 +121,18 @@ def _numeric():  # noqa: ANN202
     return NUMERIC
 
 
-def test_the_arm_on_the_symbolic_and_fused_backends_gives_the_python_log():
+def test_the_arm_on_the_symbolic_fused_and_compiled_backends_gives_the_python_log():
     over = {"duration": 0.02, "log_period": 0.002}
     logs = {}
-    for backend in ("python", "symbolic", "fused"):
+    others = ("symbolic", "fused", *(["compiled"] if compiled.compiler() else []))
+    for backend in ("python", *others):
         scenario = load_scenario(
             scenario_path("iiwa14_proposed_sat_fault"), overrides={**over, "backend": backend}
         )
         result = run_simulation(scenario)
         assert result.summary["status"] == "completed", backend
         logs[backend] = result.log
-    for backend in ("symbolic", "fused"):
+    for backend in others:
         for signal in ("q", "v", "tau_applied", "theta_hat", "V"):
             ref = logs["python"][signal]
             np.testing.assert_allclose(
