@@ -105,7 +105,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 # The backends `satfault golden --backend` checks with (satfault_drake/scenario.py BACKENDS;
 # written out here so the parser is built without importing Drake).
-GOLDEN_BACKENDS = ("symbolic", "python", "fused", "compiled")
+GOLDEN_BACKENDS = ("symbolic", "python", "fused", "compiled", "fastest")
 
 
 class CliError(BadInput):

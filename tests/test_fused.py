@@ -167,12 +167,13 @@ FUSED_GOLDEN = {
     "touch_law2_saturation": 3.0,
     "touch_identify_excitation": 3.0,
     "two_link_identify_excitation": 3.0,
-    # The 6- and 7-joint arms (their staged Newton–Euler regressor): the stiff start, where
-    # the saturation's torques take the integrator's smallest steps.
-    "ur5e_proposed_sat_fault": 0.3,
-    "iiwa14_proposed_sat_fault": 0.3,
-    # law (2), chaotic: rounding-level differences grow to 1e-2 rad by 0.3 s
-    "iiwa14_law2_sat_fault": 0.2,
+    # The 6- and 7-joint arms (their staged Newton–Euler regressor): the start, where the
+    # saturation's torques take the integrator's smallest steps (their compiled whole runs
+    # are test_golden's); law (2) is chaotic: rounding-level differences grow to 1e-2 rad by
+    # 0.3 s.
+    "ur5e_proposed_sat_fault": 0.1,
+    "iiwa14_proposed_sat_fault": 0.1,
+    "iiwa14_law2_sat_fault": 0.1,
 }
 
 

@@ -122,17 +122,18 @@ def test_golden_checks_the_runs_on_another_backend(tmp_path):
     name = "fig3_proposed_sat_fault"
     text = scenario_path(name).read_text().replace("duration: 30.0", "duration: 0.5")
     (diagrams / f"{name}.yaml").write_text(text)
-    arm = "iiwa14_law2_sat_fault"  # a 7-joint arm: a numeric regressor, no fused backends
-    (diagrams / f"{arm}.yaml").write_text(scenario_path(arm).read_text())
     golden.update_goldens([name], diagrams, goldens)
-    shutil.copy(ROOT / "tests" / "golden" / f"{arm}.npz", goldens)
     where = ["--diagrams", diagrams, "--golden-dir", goldens]
     checked = satfault("golden", name, "--backend", "compiled", *where)
     assert checked.returncode == 0, checked.stderr
     assert checked.stdout == f"{name}: matches its golden (backend compiled)\n"
-    refused = satfault("golden", arm, "--backend", "fused", *where)
+    # A backend the machine cannot run (compiled with no C compiler): said, not failed.
+    no_cc = {**os.environ, "CC": str(tmp_path / "no-such-compiler")}
+    refused = satfault("golden", name, "--backend", "compiled", *where, env=no_cc)
     assert refused.returncode == 0, refused.stderr
-    assert refused.stdout.startswith(f"{arm}: not run on backend fused: backend: 'fused' is not")
+    assert refused.stdout.startswith(
+        f"{name}: not run on backend compiled: backend: 'compiled' is not allowed"
+    )
     # Against a golden of other gains, the compiled run differs: exit 1, the report.
     (diagrams / f"{name}.yaml").write_text(text.replace("K_s: [5.0, 5.0]", "K_s: [6.0, 6.0]"))
     differs = satfault("golden", name, "--backend", "compiled", *where)
