@@ -34,9 +34,9 @@ Cost: build O(n²) work (the regressor at S = 20 n states, one Gram–Schmidt pa
 (S n)×10N stack), 0.08 s at n = 7; evaluation O(n) small numpy operations per pass (the
 rotations and body matrices batched over all joints), about 0.1 ms at n = 7 in CPython.
 
-The result is numeric only: called with pydrake symbolic arrays (the ``symbolic`` backend's
-regressor block) it refuses in one line, since Drake's expression trees share no
-subexpression and a recursion written on them grows exponentially with n.
+This form is numeric, the reference: Drake's expression trees share no subexpression and
+the recursion written on them grows exponentially with n, so the C++ backends take the same
+recursion staged per link (:mod:`satfault_drake.rnea_symbolic`), checked against this one.
 """
 
 from __future__ import annotations
