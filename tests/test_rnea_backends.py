@@ -211,3 +211,27 @@ def test_backend_fastest_without_a_compiler_warns_once_and_runs(tmp_path):
 
 def _environ() -> dict:
     return dict(os.environ)
+
+
+@pytest.mark.skipif(compiled.compiler() is None, reason="needs a C compiler")
+def test_the_arms_compiled_loop_is_the_same_c_at_every_build(monkeypatch):
+    """The same scenario generates the same C (to the sign of a zero), so a new process finds
+    its library in the disk cache instead of compiling it again."""
+    from satfault_drake.diagram import build_diagram
+
+    sources = []
+    original = compiled.compile_library
+
+    def spy(source, entry_points=(), flags=compiled.CFLAGS):  # noqa: ANN001, ANN202
+        sources.append(source)
+        return original(source, entry_points, flags)
+
+    monkeypatch.setattr(compiled, "compile_library", spy)
+    scenario = load_scenario(
+        scenario_path("iiwa14_proposed_sat_fault"), overrides={"backend": "compiled"}
+    )
+    for _ in range(2):
+        compiled._LIBRARIES.clear()
+        build_diagram(scenario, RobotModel(scenario.robot))
+    assert len(sources) == 4  # the loop's and the readouts', twice
+    assert sources[:2] == sources[2:]

@@ -653,8 +653,10 @@ def _cost(e: sym.Expression, limit: float = math.inf) -> float:
 def _substitute(
     e: sym.Expression, reads: set[int], inlined: dict[int, sym.Expression], defs: dict
 ) -> sym.Expression:
-    """``e`` with the inlined values it reads written in."""
-    for i in reads:
+    """``e`` with the inlined values it reads written in, in the order they were made (a
+    fixed order: the same expressions, to the sign of a zero, in every build, so the same
+    generated C and the compiled library's cache entry)."""
+    for i in sorted(reads):
         if i in inlined:
             e = e.Substitute(defs[i][0], inlined[i])
     return e
