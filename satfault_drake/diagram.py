@@ -67,7 +67,7 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from satfault_drake.checks import check_against_robot
+from satfault_drake.checks import check_against_robot, resolve_backend
 from satfault_drake.files import check_argument, drake_errors
 from satfault_drake.laws import Law, law_of
 from satfault_drake.robot import RobotModel, add_robot
@@ -424,7 +424,7 @@ def build_diagram(
     builder = DiagramBuilder()
     plant = add_plant(builder, scenario) if half != "controller" else None
     period = sample_period(scenario.time_model)
-    backend = scenario.backend
+    backend, _ = resolve_backend(scenario.backend)  # (fastest: compiled, or fused)
     if half == "device":  # the device's blocks are symbolic ones (the fused backends fuse
         # the controller's), or Python ones
         backend = "python" if backend == "python" else "symbolic"
