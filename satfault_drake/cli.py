@@ -1296,7 +1296,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
         progress=progress,
         variants=None if args.scenarios else bench.VARIANTS,
     )
-    report["command"] = _command_line()
+    report["command"] = _command_line(args)
     (target,) = _refuse_existing([out], args.force)  # again: a file made while it ran is kept
     bench.write_report(report, target)
     print(bench.format_table(report))
@@ -1323,7 +1323,7 @@ def _bench_realtime(args: argparse.Namespace) -> int:
 
     rows = realtime.realtime_rows(duration=duration, progress=progress)
     report = {"realtime": rows, "targets": realtime.REALTIME_TARGETS,
-              "machine": bench.machine(), "command": _command_line()}  # fmt: skip
+              "machine": bench.machine(), "command": _command_line(args)}  # fmt: skip
     _write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(realtime.format_realtime_table(rows))
     return EXIT_OK
@@ -1372,17 +1372,17 @@ def _bench_arms(args: argparse.Namespace) -> int:
         scenarios=tuple(args.arm) or bench.ARM_SCENARIOS,
     )
     report = {"arms": rows, "overrides": overrides, "machine": bench.machine(),
-              "command": _command_line()}  # fmt: skip
+              "command": _command_line(args)}  # fmt: skip
     _write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(bench.format_arm_cost_table(rows))
     return EXIT_OK
 
 
-def _command_line() -> str:
-    """The command as the user typed it, for a report that says how it was made."""
+def _command_line(args: argparse.Namespace) -> str:
+    """The command as the user gave it, for a report that says how it was made."""
     import shlex
 
-    return shlex.join(["satfault", *sys.argv[1:]])
+    return shlex.join(["satfault", *getattr(args, "argv", ())])
 
 
 def cmd_golden(args: argparse.Namespace) -> int:
@@ -1549,6 +1549,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     try:
         args = make_parser().parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # as the user gave it
         return args.func(args)
     except SystemExit as e:  # --help, argparse's own exit, or one of Drake's checks
         if isinstance(e.code, int) or e.code is None:

@@ -324,7 +324,8 @@ def _number(text: str | None) -> float:
 def _refuse_unphysical(config: RobotConfig, content: bytes) -> None:
     """Refuses what Drake would take with a warning, or fail on only when the run starts: a
     link's mass negative or not a finite number, a rotational inertia that is not physically
-    valid (a principal moment < 0, or one above the sum of the other two), a mimic joint."""
+    valid (a principal moment < 0, or one above the sum of the other two). (An unlocked mimic
+    joint is refused by :func:`prepare_urdf`, which names the lock that fixes it.)"""
     try:
         root = ElementTree.fromstring(content)
     except ElementTree.ParseError:
@@ -350,13 +351,6 @@ def _refuse_unphysical(config: RobotConfig, content: bytes) -> None:
                     "physically valid (allowed: finite entries whose principal moments are >= 0 "
                     "and each at most the sum of the other two)"
                 )
-    for joint in root.iter("joint"):
-        mimic = joint.find("mimic")
-        if mimic is not None and joint.get("type") != "fixed":
-            raise ScenarioError(
-                f"{refused}; joint {joint.get('name')!r} mimics joint {mimic.get('joint')!r}: a "
-                'mimic joint is not supported; weld it in the URDF (type="fixed")'
-            )
 
 
 ACTUATE = ("transmissions", "all_joints")

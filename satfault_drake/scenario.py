@@ -62,9 +62,6 @@ BACKENDS = ("symbolic", "python", "fused", "compiled", "fastest")
 FUSED_BACKENDS = ("fused", "compiled")
 # At most this many logged samples (duration / log_period): the log is held in memory.
 MAX_LOG_SAMPLES = 10_000_000
-# The desired path X^d, its speed and its acceleration stay below this (m, m/s, m/s²): the
-# controller squares them (‖e‖², V), and beyond about 1.3e154 a square is not finite.
-MAX_PATH = 1e150
 # Most steps in a row limits.stall_steps may count.
 MAX_STALL_STEPS = 1_000_000_000
 
@@ -279,51 +276,6 @@ class TrajectoryConfig:
             for name in HarmonicConfig.SIZES:
                 field = f"{path}.harmonics[{k}].{name}"
                 _bounded(field, getattr(harmonic, name), *self.BOUNDS[name])
-
-    def check_path(self, duration: float, path: str = "trajectory") -> None:
-        """|X^d|, |Ẋ^d| and |Ẍ^d| over [0, duration] stay below MAX_PATH: each bounded by
-        the sum of its terms' largest magnitudes, the field of the largest term named."""
-
-        def top(values: list[float]) -> float:
-            return max((abs(v) for v in values), default=0.0)
-
-        sines = [(f"{path}.amplitude", self.amplitude, f"{path}.frequency", self.frequency)]
-        sines += [
-            (f"{path}.harmonics[{k}].amplitude", h.amplitude, f"{path}.harmonics[{k}].frequency",
-             h.frequency)
-            for k, h in enumerate(self.harmonics)
-        ]  # fmt: skip
-        terms: list[list[tuple[float, str, list[float]]]] = [  # X^d, Ẋ^d, Ẍ^d
-            [(top(self.center), f"{path}.center", self.center),
-             (top(self.rate) * duration, f"{path}.rate", self.rate)],
-            [(top(self.rate), f"{path}.rate", self.rate)],
-            [],
-        ]  # fmt: skip
-
-        def power(y: float, order: int) -> float:  # (products: inf, not OverflowError)
-            return math.prod([abs(y)] * order)
-
-        for a_field, a, w_field, w in sines:
-            for order in range(3):
-                # (0 × inf is NaN, as in the block's a ω² sin: counted as inf)
-                size = max(
-                    (math.inf if math.isnan(z) else z)
-                    for z in [abs(x) * power(y, order) for x, y in zip(a, w, strict=False)] or [0.0]
-                )
-                big = w_field if order and power(top(w), order) > top(a) else a_field
-                terms[order].append((size, big, w if big == w_field else a))
-        sums = [math.fsum(size for size, _, _ in order) for order in terms]
-        if all(total < MAX_PATH for total in sums):
-            return
-        _, field, value = max((t for order in terms for t in order), key=lambda t: t[0])
-        _require(
-            False,
-            field,
-            value,
-            f"with it the desired path reaches |X^d| {sums[0]:.3g} m, |Ẋ^d| {sums[1]:.3g} m/s, "
-            f"|Ẍ^d| {sums[2]:.3g} m/s²; each must stay below {MAX_PATH:.0e} (their squares "
-            "must be finite)",
-        )
 
     def check_sizes(self, path: str, sizes: Sizes) -> None:
         _check_sizes(self, path, self.SIZES, sizes)
@@ -906,7 +858,6 @@ class Scenario:
             self.log_period,
             f"must be > 0 and <= duration ({self.duration} s)",
         )
-        self.trajectory.check_path(self.duration, "trajectory")
         samples = self.duration / self.log_period
         _require(
             samples <= MAX_LOG_SAMPLES,
@@ -1182,6 +1133,8 @@ def _checked(value: Any, tp: Any, path: str) -> Any:
             return None
         tp = _optional_of(tp)
     if isinstance(tp, type) and (dc.is_dataclass(tp) or hasattr(tp, "__fields__")):
+        if issubclass(tp, DiagonalGains) and isinstance(value, DiagonalGains):
+            tp = type(value)  # each law's own gains (its law is checked against them)
         if not isinstance(value, tp):
             raise ScenarioError(f"{path}: expected a {tp.__name__}, got {excerpt(value)}")
         if dc.is_dataclass(tp):

@@ -34,10 +34,10 @@ def test_bench_writes_under_runs_by_default_and_says_met_or_not_yet(tmp_path, mo
 
     monkeypatch.setattr(bench, "run_bench", fake_run_bench)
     monkeypatch.chdir(tmp_path)
-    assert cli.main(["bench"]) == 0
+    assert cli.main(["bench", "--repeats", "1"]) == 0
     (report,) = (tmp_path / "runs").glob("*-bench.json")
     data = json.loads(report.read_text())
-    assert data["command"].startswith("satfault ") and data["machine"]["date"]
+    assert data["command"] == "satfault bench --repeats 1" and data["machine"]["date"]
     table = capsys.readouterr().out
     assert "| build [s] | ideal | 0.1 | <= 1 | met | <= 0.05 | not yet |" in table
     assert "| yes |" not in table and "| no |" not in table

@@ -50,7 +50,7 @@ def _handler_installed(pid: int, signum: int) -> bool:
 
 @pytest.mark.parametrize(
     "value, needle",
-    [("1e-9", "limits.max_wall_time"), ("-1", ">= 0"), (".nan", "finite"), (".inf", "finite")],
+    [("1e-9", "limits.max_wall_time"), ("-1", ">= 0"), (".nan", ">= 0"), (".inf", "<= 1e+09")],
 )
 def test_a_rate_the_wall_cap_cannot_hold_is_one_line(tmp_path, capsys, value, needle):
     out = tmp_path / "r"
@@ -314,21 +314,23 @@ def test_a_run_is_written_and_exits_with_its_outcome_whatever_its_streams(
 def test_a_desired_path_beyond_the_arithmetic_is_one_line(tmp_path, capsys, setting, field):
     out = tmp_path / "r"
     assert main(["run", str(FIG3), "--set", setting, "--out", str(out)]) == 2  # before: silent
-    assert_one_line_error(capsys.readouterr().err, f"{field}: ", "below 1e+150")
+    # (refused by the field's own range, which keeps the path and its squares finite)
+    assert_one_line_error(capsys.readouterr().err, f"{field}: ", "is not allowed")
     assert not out.exists()
 
 
 def test_drakes_failed_checks_reach_no_api_caller_as_system_exit():
     from satfault_drake.robot import RobotModel
-    from satfault_drake.scenario import load_scenario
+    from satfault_drake.scenario import ScenarioError, load_scenario
     from satfault_drake.simulate import run_simulation
 
     scenario = load_scenario(FIG3, overrides={"duration": 0.05})
     with pytest.raises(ValueError, match="not finite"):  # before: SystemExit
         RobotModel(scenario.robot).gravity(np.array([np.nan, 0.0]))
-    scenario.trajectory.amplitude = [1e308, 1e308]  # (past the checks: the API allows it)
-    result = run_simulation(scenario)  # before: SystemExit from the pre-run checks' IK
-    assert result.summary["status"] == "failed"
+    scenario.trajectory.amplitude = [1e308, 1e308]  # (set after loading)
+    # before: SystemExit from the pre-run checks' IK; now the field is checked again
+    with pytest.raises(ScenarioError, match="trajectory.amplitude"):
+        run_simulation(scenario)
 
 
 def test_main_prints_a_line_for_a_system_exit_with_a_message(capsys, monkeypatch):

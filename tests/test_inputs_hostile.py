@@ -436,8 +436,7 @@ def test_a_mimic_joint_is_refused_before_the_run(tmp_path):
     refused(
         tmp_path, *run_argv(FIG3, tmp_path / "o", f"robot.urdf={urdf}"),
         needles=(
-            "robot.urdf:", "joint 'joint2' mimics joint 'joint1'",
-            "a mimic joint is not supported; weld it in the URDF",
+            "robot.lock_joints:", "joint 'joint2' is a <mimic> of 'joint1'", "not locked",
         ),
     )  # fmt: skip
     assert not os.path.exists(tmp_path / "o")

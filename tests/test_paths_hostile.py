@@ -130,7 +130,7 @@ def quick_tools(monkeypatch):
         rows=1,
         condition=1.0,
         residual_rms=0.0,
-        info={"residual_relative": 0.0},
+        info={"residual_relative": 0.0, "excluded": [], "excluded_fraction": 0.0},
         as_dict=lambda: {"theta": [1.0]},
     )
     monkeypatch.setattr(identify, "identify_run", lambda *a, **k: fake)
