@@ -595,9 +595,10 @@ def _regressor_call(robot: Any, backend: str) -> Callable[..., Any]:
     """Y(q, v, b, a) as the backend computes it (see :func:`arm_cost_row`)."""
     if backend in ("symbolic", "fused"):
         from satfault_drake.systems import regressor
+        from satfault_drake.systems.block import Setup
         from satfault_drake.systems.symbolic import symbolic_system
 
-        diagram = symbolic_system(regressor.declare(robot), continuous=False)
+        diagram = symbolic_system(regressor.declare(Setup.of(robot)), continuous=False)
         context = diagram.CreateDefaultContext()
         ports = [diagram.GetInputPort(k) for k in ("state", "qr_dot", "qr_ddot")]
         out = diagram.GetOutputPort("Y")
@@ -629,8 +630,9 @@ def compiled_regressor(robot: Any) -> tuple[Callable[..., Any], int, int]:
 
     from satfault_drake.ops import StagedOps, as_expression, expressions
     from satfault_drake.systems import compiled, regressor
+    from satfault_drake.systems.block import Setup
 
-    block = regressor.declare(robot)
+    block = regressor.declare(Setup.of(robot))
     n = robot.n
     ops = StagedOps("Y")
     state, b, a = (sym.MakeVectorVariable(size, k) for k, size in block.inputs.items())

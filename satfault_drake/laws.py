@@ -119,6 +119,9 @@ def tracking(*own: Declare) -> tuple[Declare, ...]:
 
     Returns:
         The loop's blocks in the order they are added.
+
+    Raises:
+        Nothing: the blocks are declared when a diagram is built, and refuse bad gains then.
     """
     return (
         desired_trajectory.declare,

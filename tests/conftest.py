@@ -280,10 +280,11 @@ class _Progress:
         self.done = 0
         self.start = time.monotonic()
         self.last = self.start
-        try:
-            self.prior_s = float(json.loads((ROOT / "docs/bench/suite.json").read_text())["wall_s"])
+        try:  # the last measured whole run: its time, and how many tests it ran
+            prior = json.loads((ROOT / "docs/bench/suite.json").read_text())
+            self.prior_s, self.prior_tests = float(prior["wall_s"]), int(prior["tests"])
         except (OSError, ValueError, KeyError, TypeError):
-            self.prior_s = 0.0
+            self.prior_s, self.prior_tests = 0.0, 0
 
     def pytest_collection_finish(self, session) -> None:
         self.total = max(self.total, len(session.items))
@@ -306,7 +307,8 @@ class _Progress:
         # measured whole run's time (docs/bench/suite.json) is spent, what is left of it is
         # the estimate; past it, the rate so far.
         left = elapsed / self.done * max(self.total - self.done, 0)
-        if self.prior_s and elapsed < self.prior_s:
+        whole = self.total >= 0.9 * self.prior_tests  # (not a selection of the tests)
+        if self.prior_s and whole and elapsed < self.prior_s:
             left = self.prior_s - elapsed
         reporter.write(  # on a line of its own, between the dots of -q
             f"\nprogress: {self.done} of {self.total} tests in {elapsed:.0f} s; "

@@ -23,6 +23,7 @@ from satfault_drake.robot import NewtonEulerRegressor, RobotModel
 from satfault_drake.scenario import RobotConfig, load_scenario
 from satfault_drake.simulate import run_simulation
 from satfault_drake.systems import compiled, regressor, task_space_reference
+from satfault_drake.systems.block import Setup
 from satfault_drake.systems.fused import _cost
 from satfault_drake.systems.symbolic import symbolic_system
 
@@ -97,7 +98,8 @@ def test_the_arms_cpp_regressor_and_reference_blocks_give_the_python_blocks_valu
     scenario = load_scenario(scenario_path(f"{name}_proposed_sat_fault"))
     robot = RobotModel(scenario.robot)
     n, p = robot.n, robot.p
-    blocks = [regressor.declare(robot), task_space_reference.declare(scenario.controller, robot)]
+    setup = Setup(scenario, robot)
+    blocks = [regressor.declare(setup), task_space_reference.declare(setup)]
     rng = np.random.default_rng(7)
     for block in blocks:
         diagram = symbolic_system(block)

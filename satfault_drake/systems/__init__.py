@@ -31,6 +31,10 @@ def build_block(block: Block, backend: str = "symbolic", continuous: bool = True
 
     Returns:
         The system.
+
+    Raises:
+        Exception: whatever the block's equation raises when ``symbolic`` writes it out as
+            expressions (nothing of its own).
     """
     # The fused backend fuses the controller's blocks (systems/fused.py); a block it leaves
     # apart is a symbolic one.
