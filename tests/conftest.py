@@ -43,6 +43,14 @@ def satfault(*args, cwd=None, env=None) -> subprocess.CompletedProcess:
     )
 
 
+def handler_installed(pid: int, signum: int) -> bool:
+    """Whether process ``pid`` has a handler for ``signum`` (it has started its run)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
+    return False
+
+
 def assert_one_line_error(stderr: str, *needles: str) -> None:
     """A bad-input message: one line, `satfault: error: ...`, no traceback, with each needle."""
     lines = stderr.strip().splitlines()

@@ -28,20 +28,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import DIAGRAMS, assert_one_line_error
+from conftest import DIAGRAMS, assert_one_line_error, handler_installed
 from test_sweep import TINY, write_sweep
 
 from satfault_drake.cli import main
 
 FIG3 = DIAGRAMS / "fig3_proposed_sat_fault.yaml"
 SATFAULT = [sys.executable, "-m", "satfault_drake.cli"]
-
-
-def _handler_installed(pid: int, signum: int) -> bool:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("SigCgt:"):
-            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
-    return False
 
 
 # --------------------------------------------------------------------------------------------
@@ -69,7 +62,7 @@ def test_a_paced_run_ends_on_each_signal_with_its_log(tmp_path, signum):
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
-        while not _handler_installed(proc.pid, signal.SIGTERM):  # the run has started
+        while not handler_installed(proc.pid, signal.SIGTERM):  # the run has started
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         time.sleep(1.0)  # (in the pacing's sleep)

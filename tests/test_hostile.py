@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import DIAGRAMS, assert_one_line_error, satfault
+from conftest import DIAGRAMS, assert_one_line_error, handler_installed, satfault
 from test_sweep_hostile import tree
 
 FIG3 = DIAGRAMS / "fig3_proposed_sat_fault.yaml"
@@ -253,13 +253,6 @@ def test_recovery_leaves_a_live_writers_folder_alone(tmp_path):
 # Item 5: SIGTERM and SIGHUP are Ctrl-C.
 
 
-def _handler_installed(pid: int, signum: int) -> bool:
-    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-        if line.startswith("SigCgt:"):
-            return bool(int(line.split()[1], 16) >> (signum - 1) & 1)
-    return False
-
-
 @pytest.mark.parametrize(
     "signum, backend",
     [
@@ -277,7 +270,7 @@ def test_sigterm_and_sighup_stop_a_run_as_ctrl_c_does(tmp_path, signum, backend)
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
-        while not _handler_installed(proc.pid, signal.SIGTERM):  # the run has started
+        while not handler_installed(proc.pid, signal.SIGTERM):  # the run has started
             assert proc.poll() is None and time.monotonic() < deadline
             time.sleep(0.05)
         time.sleep(0.5)
