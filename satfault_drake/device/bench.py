@@ -20,7 +20,7 @@ import numpy as np
 REALTIME_SCENARIO = "fig3_proposed_sat_fault_1khz"
 REALTIME_BACKENDS = ("compiled", "fused", "symbolic")
 REALTIME_DURATION = 30.0
-# The targets: periods on time (within 0.5 ms), latency p99 [µs], compute p99 [µs]
+# The targets: periods on time (within 0.5 ms), latency p99 [µs], compute p99 [µs]
 # (compiled backend), tracking ratio to the offline run.
 REALTIME_TARGETS = {"on_time": 0.99, "latency_p99_us": 1000.0, "compute_p99_us": 300.0}
 
