@@ -89,3 +89,21 @@ def test_compare_reads_v_relative_to_its_scale_by_default(tmp_path):
     assert absolute.returncode == 1
     # The library's own comparison (the goldens') keeps its absolute tolerances.
     assert not compare_logs(_log(1e36, 4.5e-12), _log(1e36, 0), 1e-6).passed
+
+
+def test_the_quick_look_says_why_v_is_huge():
+    from satfault_drake.plotting import fig_quick_look
+    from satfault_drake.scenario import load_scenario
+    from satfault_drake.simulate import run_simulation
+
+    def notes(name):
+        scenario = load_scenario(name, overrides={"duration": 0.3})
+        log = run_simulation(scenario).log
+        fig = fig_quick_look(log, scenario)
+        texts = [t.get_text() for ax in fig.axes for t in ax.texts if "V reaches" in t.get_text()]
+        return float(np.max(log["V"])), texts
+
+    V, texts = notes("fig3_proposed_sat_fault")  # ξ winds up under saturation: e^(K‖ξ‖)
+    assert V > 1e6 and len(texts) == 1 and "e^(K‖ξ‖) with K = 100" in texts[0]
+    V, texts = notes("ideal")  # law (2): no ξ, a V of the run's own small scale
+    assert V < 1e6 and texts == []
