@@ -19,9 +19,18 @@ def _literal(text: str | None) -> str | None:
     return None if text is None else _SPECIAL.sub(r"\\\1", text)
 
 
+def _examples(epilog: str | None) -> str | None:
+    """An ``examples:`` epilog as a literal block, shown as ``--help`` prints it."""
+    if epilog is None:
+        return None
+    head, _, body = epilog.partition("\n")
+    lines = ["    " + line for line in body.splitlines()]
+    return f"{_literal(head)}\n\n.. code-block:: text\n\n" + "\n".join(lines) + "\n"
+
+
 def _escape(parser: argparse.ArgumentParser) -> None:
     parser.description = _literal(parser.description)
-    parser.epilog = _literal(parser.epilog)
+    parser.epilog = _examples(parser.epilog)
     for action in parser._actions:
         if action.help not in (None, argparse.SUPPRESS):
             action.help = _literal(action.help)
