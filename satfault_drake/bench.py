@@ -341,15 +341,15 @@ def run_bench(
     """The benchmark over scenario files: rows, import time, target verdicts. ``variants``:
     by file stem, the extra rows of a scenario (fields each overrides, e.g. VARIANTS)."""
     from satfault_drake.scenario import load_scenario
-    from satfault_drake.systems.compiled import compiler
+    from satfault_drake.systems.backends import BACKENDS
 
     rows: list[dict[str, Any]] = []
     tight: dict[tuple[str, float], Any] = {}
     for path in scenario_files:
         for variant in ({}, *(variants or {}).get(Path(path).stem, ())):
-            if variant.get("backend") == "compiled" and compiler() is None:
-                print(f"bench: {Path(path).stem} {variant}: left out, no C compiler",
-                      file=sys.stderr)  # fmt: skip
+            if "backend" in variant and not BACKENDS[variant["backend"]].available():
+                print(f"bench: {Path(path).stem} {variant}: left out, "
+                      f"{BACKENDS[variant['backend']].refusal}", file=sys.stderr)  # fmt: skip
                 continue
             scenario = load_scenario(path, overrides={**(overrides or {}), **variant})
             rows.append(
@@ -403,9 +403,11 @@ def _verdict(
 
 def _label(row: dict[str, Any]) -> str:
     """A row's scenario and the fields its variant overrides."""
+    from satfault_drake.scenario import Scenario
+
     variant = row.get("variant") or {}
     if not variant:  # the fields a --set gave, as far as the row records them
-        if row.get("backend", "symbolic") != "symbolic":
+        if row.get("backend", Scenario.backend) != Scenario.backend:  # (not the default)
             variant = {"backend": row["backend"]}
         if row.get("plant_time_step"):
             variant = {**variant, "plant_time_step": row["plant_time_step"]}
@@ -531,6 +533,7 @@ def arm_cost_row(
     from satfault_drake.robot import RobotModel
     from satfault_drake.simulate import run_simulation
     from satfault_drake.systems import compiled
+    from satfault_drake.systems.backends import BACKENDS
 
     builds: dict[str, float] = {}
     with tempfile.TemporaryDirectory() as cache:
@@ -541,7 +544,7 @@ def arm_cost_row(
             start = time.perf_counter()
             robot = RobotModel(scenario.robot)
             build_s = time.perf_counter() - start
-            if scenario.backend == "compiled":
+            if BACKENDS[scenario.backend].compiles:
                 for kind in ("cold", "cached"):
                     compiled._LIBRARIES.clear()  # (a new process: the disk cache only)
                     start = time.perf_counter()
@@ -592,8 +595,12 @@ def arm_cost_row(
 
 
 def _regressor_call(robot: Any, backend: str) -> Callable[..., Any]:
-    """Y(q, v, b, a) as the backend computes it (see :func:`arm_cost_row`)."""
-    if backend in ("symbolic", "fused"):
+    """Y(q, v, b, a) as the backend computes it (see :func:`arm_cost_row`): numbers (a
+    backend not of expressions), compiled C (one that compiles) or C++ systems."""
+    from satfault_drake.systems.backends import BACKENDS
+
+    kind = BACKENDS[backend].resolve()[0]
+    if kind.expressions and not kind.compiles:
         from satfault_drake.systems import regressor
         from satfault_drake.systems.block import Setup
         from satfault_drake.systems.symbolic import symbolic_system
@@ -609,7 +616,7 @@ def _regressor_call(robot: Any, backend: str) -> Callable[..., Any]:
             return out.Eval(context)
 
         return cpp
-    if backend == "compiled":
+    if kind.compiles:
         kernel, m, p = compiled_regressor(robot)
         u, y = np.zeros(m), np.zeros(p)
         n = robot.n

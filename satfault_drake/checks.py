@@ -27,7 +27,7 @@ from satfault_drake.files import not_allowed
 from satfault_drake.laws import Law, law_of
 from satfault_drake.robot import RobotModel
 from satfault_drake.scenario import Scenario, ScenarioError, Sizes, load_warnings
-from satfault_drake.systems.compiled import NO_COMPILER, compiler
+from satfault_drake.systems.backends import backend_of
 from satfault_drake.systems.desired_trajectory import desired, trajectory_arrays
 
 # Spacing of the checked points of the desired path [s], at most this many points.
@@ -38,24 +38,19 @@ REACH_TOL = 1e-6
 
 
 def resolve_backend(backend: str) -> tuple[str, str | None]:
-    """The backend a scenario's ``backend`` runs on, and why when it is not the one named:
-    ``fastest`` is ``compiled`` where a C compiler is found (:func:`compiler`), else
-    ``fused``, with a one-line note saying so; any other is itself.
+    """The backend a scenario's ``backend`` runs on, and why when it is not the one named
+    (:meth:`satfault_drake.systems.backends.Backend.resolve`): ``fastest`` is ``compiled``
+    where a C compiler is found, else ``fused``, with a one-line note saying so; any other
+    is itself.
 
     Args:
         backend: the scenario's ``backend`` field.
 
     Returns:
-        (the backend to build, the note or None).
+        (the name of the backend to build, the note or None).
     """
-    if backend != "fastest":
-        return backend, None
-    if compiler() is not None:
-        return "compiled", None
-    return "fused", (
-        "backend: fastest runs on fused: no C compiler found for compiled (cc, gcc or clang "
-        "on the PATH, or $CC)"
-    )
+    chosen, note = backend_of(backend).resolve()
+    return chosen.name, note
 
 
 def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
@@ -66,10 +61,10 @@ def check_against_robot(scenario: Scenario, robot: RobotModel) -> None:
 
     Raises :class:`ScenarioError`, one line naming the field.
     """
-    backend, _ = resolve_backend(scenario.backend)
+    backend, _ = backend_of(scenario.backend).resolve()
     robot.check_backend(backend)
-    if backend == "compiled" and compiler() is None:
-        raise ScenarioError(not_allowed("backend", scenario.backend, NO_COMPILER))
+    if backend.missing() is not None:
+        raise ScenarioError(not_allowed("backend", scenario.backend, backend.refusal))
     if not scenario.actuator.u_max:  # [] takes the URDF's effort limits (refused where missing)
         scenario.actuator.u_max = robot.effort_limits(field="actuator.u_max")
     n, p, w = robot.n, robot.p, robot.w

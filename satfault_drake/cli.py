@@ -152,8 +152,9 @@ def cmd_device(args: argparse.Namespace) -> int:
 # Shared helpers of the tool commands.
 
 
-# The backends `satfault golden --backend` checks with (satfault_drake/scenario.py BACKENDS;
-# written out here so the parser is built without importing Drake).
+# The backends `satfault golden --backend` checks with (the names of the backends' table,
+# satfault_drake/systems/backends.py BACKENDS, in its order; written out here so the parser
+# is built without importing Drake, and kept equal to it by tests/test_newcomer.py).
 GOLDEN_BACKENDS = ("symbolic", "python", "fused", "compiled", "fastest")
 
 
@@ -1333,7 +1334,7 @@ def _bench_arms(args: argparse.Namespace) -> int:
     """satfault bench --arms: the cost against the arm's size (README, "Arms of 6 and 7
     joints"): n, w, cold build, µs per regressor call, and each arm's proposed run."""
     from satfault_drake import bench
-    from satfault_drake.systems.compiled import NO_COMPILER, compiler
+    from satfault_drake.systems.backends import BACKENDS
 
     if args.scenarios or args.full:
         raise CliError("--arms: not allowed with scenarios or --full; it runs its own arms")
@@ -1357,9 +1358,10 @@ def _bench_arms(args: argparse.Namespace) -> int:
             raise CliError(
                 f"--arm: {name!r} is not allowed; one of {', '.join(bench.ARM_SCENARIOS)}"
             )
-    if "compiled" in backends and compiler() is None:
-        print(f"satfault bench: the compiled rows are left out: {NO_COMPILER}", file=sys.stderr)
-        backends = tuple(b for b in backends if b != "compiled")
+    for name in (b for b in backends if not BACKENDS[b].available()):
+        print(f"satfault bench: the {name} rows are left out: {BACKENDS[name].refusal}",
+              file=sys.stderr)  # fmt: skip
+    backends = tuple(b for b in backends if BACKENDS[b].available())
     repeats = 1 if args.repeats is None else args.repeats
     if repeats < 1:
         raise CliError(f"--repeats: {repeats} is not allowed; at least 1")

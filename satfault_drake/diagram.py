@@ -67,11 +67,11 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
-from satfault_drake.checks import check_against_robot, resolve_backend
+from satfault_drake.checks import check_against_robot
 from satfault_drake.files import check_argument, drake_errors
 from satfault_drake.laws import Law, law_of
 from satfault_drake.robot import RobotModel, add_robot
-from satfault_drake.scenario import FUSED_BACKENDS, Scenario, ScenarioError, check_scenario_argument
+from satfault_drake.scenario import Scenario, ScenarioError, check_scenario_argument
 from satfault_drake.systems import (
     actuation,
     build,
@@ -79,11 +79,12 @@ from satfault_drake.systems import (
     sensing,
     task_error,
 )
+from satfault_drake.systems.backends import Backend, backend_of
 from satfault_drake.systems.block import Block, Setup, State, sample_period
 from satfault_drake.systems.compiled import CompiledSystem
 from satfault_drake.systems.fused import INPUTS as FUSED_INPUTS
 from satfault_drake.systems.fused import NAME as FUSED_NAME
-from satfault_drake.systems.fused import FusedPorts, Readout, fused_system
+from satfault_drake.systems.fused import FusedPorts, Readout
 
 # The device's effects: scenario section -> the blocks it adds (systems/sensing.py, ...).
 DEVICE = {
@@ -270,14 +271,15 @@ def _extra(setup: Setup, extra_blocks: Sequence[BlockLike]) -> list[Block]:
 
 
 def add_blocks(
-    builder: DiagramBuilder, blocks: Sequence[Block], backend: str, continuous: bool
+    builder: DiagramBuilder, blocks: Sequence[Block], backend: str | Backend, continuous: bool
 ) -> dict[str, System]:
-    """Adds each block, built on ``backend`` (``symbolic`` or ``python``), to the builder.
+    """Adds each block, built alone on ``backend`` (as a fusing backend builds a block it
+    leaves apart: ``symbolic``), to the builder.
 
     Args:
         builder: the diagram's builder.
         blocks: the declared blocks.
-        backend: the backend they are built on.
+        backend: the backend they are built on (a :class:`Backend` or its name).
         continuous: whether the diagram has continuous state (see systems/symbolic.py).
 
     Returns:
@@ -424,10 +426,10 @@ def build_diagram(
     builder = DiagramBuilder()
     plant = add_plant(builder, scenario) if half != "controller" else None
     period = sample_period(scenario.time_model)
-    backend, _ = resolve_backend(scenario.backend)  # (fastest: compiled, or fused)
-    if half == "device":  # the device's blocks are symbolic ones (the fused backends fuse
-        # the controller's), or Python ones
-        backend = "python" if backend == "python" else "symbolic"
+    backend, _ = backend_of(scenario.backend).resolve()  # (fastest: compiled, or fused)
+    # The device's blocks are never fused (a fusing backend fuses the controller's): each is
+    # built alone, as the backend builds a block (symbolic ones for the fused backends).
+    fuses = backend.fuses and half != "device"
     # a half's signals from the other half: each a pass-through, its input the diagram's
     outside: dict[str, OutputPort] = {}
     for name in HALF_INPUTS.get(half, ()):
@@ -464,7 +466,7 @@ def build_diagram(
     owners: dict[str, Any] = {}  # each block's name -> the system carrying its ports
     readout = jacobian = compiled_loop = None
     fused_names: set[str] = set()
-    if backend in FUSED_BACKENDS:  # one system for the controller and the monitor, wired by the
+    if fuses:  # one system for the controller and the monitor, wired by the
         # same port names as the blocks; apart, as symbolic blocks: the actuator when a hold or
         # the device's actuation feeds it, the blocks declared apart or acting on the plant,
         # and the extra blocks
@@ -476,13 +478,12 @@ def build_diagram(
         if measured:  # the controller's blocks read the measured state
             fused = [b if b.true_state else _reading_measured(b) for b in fused]
         # the readout: the log's signals (J apart, for the run guard)
-        controller = fused_system(
+        controller = backend.controller(
             fused,
             law.sources,
             period,
             continuous,
             (*LOG_SIGNALS, *logged_extra),
-            backend == "compiled",
             builder=builder,
             log_sources=log_sources,
         )
@@ -528,7 +529,7 @@ def build_diagram(
                 feeds[name, HELD] = held_port
     if plant is not None:
         _connect_actuation(builder, plant, signal("tau_applied"))
-    if monitor is not None and backend not in FUSED_BACKENDS:
+    if monitor is not None and not fuses:
         owners[monitor.name] = systems[monitor.name] = blocks[monitor.name] = builder.AddSystem(
             build(monitor, backend, continuous)
         )

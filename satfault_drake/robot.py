@@ -20,7 +20,7 @@ import re
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 from xml.etree import ElementTree
 
 import numpy as np
@@ -841,14 +841,21 @@ class RobotModel:
             model = self.regressor.model
             self._fast = (model, *model.point_on(self._ee))
 
-    def check_backend(self, backend: str) -> None:
-        """Refuses every backend but ``python`` (the others are built of symbolic
-        expressions) for an arm whose regressor has no symbolic form (every regressor of
-        this package has one; a user's :class:`Regressor` may not)."""
-        if backend != "python" and not getattr(self.regressor, "symbolic", True):
+    def check_backend(self, backend: Any) -> None:
+        """Refuses a backend built of symbolic expressions (its ``expressions``; every one but
+        ``python``) for an arm whose regressor has no symbolic form (every regressor of this
+        package has one; a user's :class:`Regressor` may not).
+
+        Args:
+            backend: a :class:`~satfault_drake.systems.backends.Backend`.
+
+        Raises:
+            ScenarioError: the backend needs a symbolic regressor and the arm has none.
+        """
+        if backend.expressions and not getattr(self.regressor, "symbolic", True):
             raise ScenarioError(
-                f"backend: {backend!r} is not allowed for this arm (n = {self.n} joints); its "
-                "regressor is numeric: use backend: python"
+                f"backend: {backend.name!r} is not allowed for this arm (n = {self.n} joints); "
+                "its regressor is numeric: use backend: python"
             )
 
     def effort_limits(self, field: str = "actuator.u_max") -> list[float]:

@@ -57,9 +57,9 @@ LAWS_MODULE = "satfault_drake.laws"
 QR_DDOT_FORMS = ("exact", "paper")
 SIGN_FUNCTIONS = ("sgn", "tanh")
 TIME_MODELS = ("continuous", "sampled")
-BACKENDS = ("symbolic", "python", "fused", "compiled", "fastest")
-# The backends that fuse the controller's blocks into one system (systems/fused.py).
-FUSED_BACKENDS = ("fused", "compiled")
+# The module of the backends' table (satfault_drake/systems/backends.py, BACKENDS), imported
+# when a scenario is checked: the schema names no backend of its own.
+BACKENDS_MODULE = "satfault_drake.systems.backends"
 # At most this many logged samples (duration / log_period): the log is held in memory.
 MAX_LOG_SAMPLES = 10_000_000
 # Most steps in a row limits.stall_steps may count.
@@ -844,7 +844,7 @@ class Scenario:
             i.delta_hat,
             f"each in [0, controller.delta_hat_max = {c.delta_hat_max}]",
         )
-        _one_of("backend", self.backend, BACKENDS)
+        _one_of("backend", self.backend, backend_names())
         self.time_model.check("time_model")
         _require(
             0 < self.duration <= MAX_TIME,
@@ -1236,6 +1236,12 @@ def _check_load_arguments(filename: Any, data: Any, overrides: Any, validate_it:
         "True or False",
         ScenarioError,
     )
+
+
+def backend_names() -> tuple[str, ...]:
+    """The backends a scenario's ``backend`` may name: the keys of the backends' table
+    (:data:`satfault_drake.systems.backends.BACKENDS`)."""
+    return tuple(importlib.import_module(BACKENDS_MODULE).BACKENDS)
 
 
 def resolve_law(name: str, base_dir: Path | None = None) -> Any:

@@ -18,7 +18,7 @@ from satfault_drake.scenario import (
     TrajectoryConfig,
 )
 from satfault_drake.systems import (
-    BACKENDS,
+    BLOCK_BACKENDS,
     Setup,
     actuator,
     auxiliary_filter,
@@ -34,7 +34,7 @@ from satfault_drake.systems import (
     task_space_reference,
 )
 
-backends = pytest.mark.parametrize("backend", list(BACKENDS))
+backends = pytest.mark.parametrize("backend", list(BLOCK_BACKENDS))
 CONTINUOUS = TimeModelConfig()
 
 

@@ -19,6 +19,7 @@ from satfault_drake.bench import count_callbacks
 from satfault_drake.diagram import build_diagram
 from satfault_drake.scenario import load_scenario
 from satfault_drake.simulate import run_simulation
+from satfault_drake.systems.backends import BACKENDS
 
 
 @pytest.mark.parametrize("case", BACKEND_CASES)
@@ -219,9 +220,9 @@ def test_a_regressor_without_a_symbolic_form_is_refused_on_the_cpp_backends(back
         symbolic = False
 
     robot.regressor = Numeric()
-    robot.check_backend("python")
+    robot.check_backend(BACKENDS["python"])
     with pytest.raises(ScenarioError) as error:
-        robot.check_backend(backend)
+        robot.check_backend(BACKENDS[backend])
     assert str(error.value) == (
         f"backend: {backend!r} is not allowed for this arm (n = 2 joints); its regressor is "
         "numeric: use backend: python"

@@ -21,9 +21,7 @@ from satfault_drake import golden
 from satfault_drake.diagram import build_diagram
 from satfault_drake.ops import NUMERIC, SYMBOLIC
 from satfault_drake.robot import RobotModel
-from satfault_drake.scenario import BACKENDS as SCENARIO_BACKENDS
 from satfault_drake.scenario import (
-    FUSED_BACKENDS,
     ActuationConfig,
     ActuatorConfig,
     FrictionConfig,
@@ -34,9 +32,19 @@ from satfault_drake.scenario import (
     load_scenario,
 )
 from satfault_drake.simulate import run_simulation
-from satfault_drake.systems import BACKENDS, Setup, actuation, build, joint_friction, sensing
+from satfault_drake.systems import (
+    BACKENDS,
+    BLOCK_BACKENDS,
+    Setup,
+    actuation,
+    build,
+    joint_friction,
+    sensing,
+)
 
-backends = pytest.mark.parametrize("backend", list(BACKENDS))
+backends = pytest.mark.parametrize("backend", list(BLOCK_BACKENDS))
+SCENARIO_BACKENDS = list(BACKENDS)
+FUSED_BACKENDS = [name for name, b in BACKENDS.items() if b.fuses]
 T = 0.001
 SAMPLED = TimeModelConfig(kind="sampled", period=T)
 

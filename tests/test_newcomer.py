@@ -114,9 +114,9 @@ def test_golden_update_leaves_an_unchanged_golden_untouched(tmp_path, capsys):
 
 def test_golden_checks_the_runs_on_another_backend(tmp_path):
     from satfault_drake.cli import GOLDEN_BACKENDS
-    from satfault_drake.scenario import BACKENDS
+    from satfault_drake.systems.backends import BACKENDS
 
-    assert GOLDEN_BACKENDS == BACKENDS
+    assert GOLDEN_BACKENDS == tuple(BACKENDS)
     diagrams, goldens = tmp_path / "diagrams", tmp_path / "golden"
     diagrams.mkdir()
     name = "fig3_proposed_sat_fault"

@@ -22,7 +22,7 @@ from satfault_drake.ops import StagedOps, expressions
 from satfault_drake.robot import NewtonEulerRegressor, RobotModel
 from satfault_drake.scenario import RobotConfig, load_scenario
 from satfault_drake.simulate import run_simulation
-from satfault_drake.systems import compiled, regressor, task_space_reference
+from satfault_drake.systems import backends, compiled, regressor, task_space_reference
 from satfault_drake.systems.block import Setup
 from satfault_drake.systems.fused import _cost
 from satfault_drake.systems.symbolic import symbolic_system
@@ -182,7 +182,9 @@ def test_a_compiled_library_is_cached_on_disk_and_built_again_when_corrupt(monke
 def test_fastest_is_compiled_with_a_compiler_and_fused_in_one_line_without(monkeypatch):
     if compiled.compiler() is not None:
         assert checks.resolve_backend("fastest") == ("compiled", None)
-    monkeypatch.setattr(checks, "compiler", lambda: None)
+    # (the backends' table asks for the compiler: systems/backends.py)
+    monkeypatch.setattr(backends, "compiler", lambda: None)
+    assert not backends.BACKENDS["compiled"].available()
     backend, note = checks.resolve_backend("fastest")
     assert backend == "fused"
     assert note is not None and "\n" not in note and "no C compiler" in note

@@ -81,6 +81,7 @@ def realtime_rows(
     """
     from satfault_drake.scenario import load_scenario
     from satfault_drake.simulate import run_simulation
+    from satfault_drake.systems.backends import BACKENDS
 
     late = load_scenario(
         REALTIME_SCENARIO, overrides={"duration": duration, "actuation.delay_periods": 1}
@@ -123,7 +124,7 @@ def realtime_rows(
         row["meets"] = bool(
             (row["device_on_time"] or 0) >= REALTIME_TARGETS["on_time"]
             and (t["latency_us"]["p99"] or np.inf) <= REALTIME_TARGETS["latency_p99_us"]
-            and (backend != "compiled"
+            and (not BACKENDS[backend].compiles
                  or (t["compute_us"]["p99"] or np.inf) <= REALTIME_TARGETS["compute_p99_us"])
             and row["tracking_ratio"] is not None and row["tracking_ratio"] <= 2.0
         )  # fmt: skip

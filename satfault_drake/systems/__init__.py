@@ -7,25 +7,39 @@ from __future__ import annotations
 
 from pydrake.systems.framework import System
 
-from satfault_drake.systems.block import Block, Setup, State, Switch, python_system
-from satfault_drake.systems.symbolic import symbolic_system
+from satfault_drake.systems.backends import BACKENDS, Backend, backend_of
+from satfault_drake.systems.block import Block, Setup, State, Switch
 
-# The two forms a declared block is generated in (the fused backend composes symbolic ones).
-BACKENDS = {"python": python_system, "symbolic": symbolic_system}
-
-
-__all__ = ["BACKENDS", "Block", "Setup", "State", "Switch", "build", "build_block"]
+# The backends that build a block their own way (neither fusing blocks nor an alias): the
+# forms a declared block is generated in (the fused backends compose symbolic ones).
+BLOCK_BACKENDS = {k: b for k, b in BACKENDS.items() if not (b.fuses or b.choices)}
 
 
-def build_block(block: Block, backend: str = "symbolic", continuous: bool = True) -> System:
+__all__ = [
+    "BACKENDS",
+    "BLOCK_BACKENDS",
+    "Backend",
+    "Block",
+    "Setup",
+    "State",
+    "Switch",
+    "build",
+    "build_block",
+]
+
+
+def build_block(
+    block: Block, backend: str | Backend = "symbolic", continuous: bool = True
+) -> System:
     """The block as a Drake system on a backend.
 
     Args:
         block: the declared block.
-        backend: ``python`` (a Python LeafSystem calling its equation) or ``symbolic`` (C++
-            systems of its equation's expressions); ``fused`` and ``compiled`` fuse the
-            controller's blocks into one system when a diagram is built, so a block alone is
-            built as ``symbolic`` for them.
+        backend: a backend of :data:`BACKENDS` or its name: ``python`` (a Python
+            LeafSystem calling its equation) or ``symbolic`` (C++ systems of its equation's
+            expressions); ``fused`` and ``compiled`` fuse the controller's blocks into one
+            system when a diagram is built, so a block alone is built as ``symbolic`` for
+            them.
         continuous: whether the diagram it goes into has continuous state (the symbolic
             systems then carry a constant one, see systems/symbolic.py).
 
@@ -33,14 +47,11 @@ def build_block(block: Block, backend: str = "symbolic", continuous: bool = True
         The system.
 
     Raises:
+        ValueError: an unknown backend name.
         Exception: whatever the block's equation raises when ``symbolic`` writes it out as
             expressions (nothing of its own).
     """
-    # The fused backend fuses the controller's blocks (systems/fused.py); a block it leaves
-    # apart is a symbolic one.
-    if backend == "python":
-        return BACKENDS["python"](block)
-    return symbolic_system(block, continuous)
+    return backend_of(backend).build(block, continuous)
 
 
 build = build_block  # (the package's own name for it)

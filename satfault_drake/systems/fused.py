@@ -56,8 +56,8 @@ from pydrake.systems.primitives import (
     ZeroOrderHold,
 )
 
+import satfault_drake.systems.compiled as compiled
 from satfault_drake.ops import StagedOps, as_expression, expressions
-from satfault_drake.systems import compiled
 from satfault_drake.systems.block import Block, State, Switch
 
 NAME = "fused_controller"
