@@ -24,7 +24,7 @@ from satfault_drake.scenario import RobotConfig, load_scenario
 from satfault_drake.simulate import run_simulation
 from satfault_drake.systems import backends, compiled, regressor, task_space_reference
 from satfault_drake.systems.block import Setup
-from satfault_drake.systems.fused import _cost
+from satfault_drake.systems.plan import _cost
 from satfault_drake.systems.symbolic import symbolic_system
 
 ARMS = {**SMALL, **ARM_CONFIGS}

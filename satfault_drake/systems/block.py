@@ -73,6 +73,12 @@ class Switch:
     port: str  # the flag's output port
     at: float  # the time it rises (> 0)
 
+    @property
+    def hold_period(self) -> float:
+        """The period of the event (or hold) raising the flag at ``at``: far beyond any run,
+        so that it fires once, at the onset."""
+        return 1e9 * max(self.at, 1.0)
+
 
 @dc.dataclass(frozen=True)
 class Block:
@@ -160,7 +166,7 @@ class BlockSystem(LeafSystem):
             index = self.DeclareDiscreteState(1)
             # A periodic event whose period is far beyond any run fires once, at the onset.
             self.DeclarePeriodicDiscreteUpdateEvent(
-                period_sec=1e9 * max(state.at, 1.0), offset_sec=state.at, update=self._raise
+                period_sec=state.hold_period, offset_sec=state.at, update=self._raise
             )
         elif state is not None and state.period is None:
             index = self.DeclareContinuousState(BasicVector(np.asarray(state.initial, float)))

@@ -7,8 +7,9 @@ it, so that the whole controller (the plant's state in, the actuation out, with 
 one set of expressions, generated, never written by hand. Every block output and every value a
 block shares (:class:`FusedOps`) is a stage: new variables standing for its expressions, so no
 value is evaluated twice; a stage read at one place, or cheap enough to repeat
-(:data:`INLINE_COST`), is written into its reader instead. The stages are grouped by depth (a
-stage is one level above the deepest stage it reads), and each level is one
+(:data:`~satfault_drake.systems.plan.INLINE_COST`), is written into its reader instead. The
+stages are grouped by depth (a stage is one level above the deepest stage it reads; the
+planner and the emitters are :mod:`satfault_drake.systems.plan`'s), and each level is one
 ``SymbolicVectorSystem`` fed by the one before it (the values later levels read are passed
 along); one last system computes what the loop needs:
 
@@ -35,10 +36,7 @@ cost about 6 % of an evaluation of the compiled loop.
 
 from __future__ import annotations
 
-import collections
 import dataclasses as dc
-import math
-import re
 from collections.abc import Callable
 from typing import Any
 
@@ -52,24 +50,23 @@ from pydrake.systems.primitives import (
     Integrator,
     Multiplexer,
     PassThrough,
-    SymbolicVectorSystem,
     ZeroOrderHold,
 )
 
 import satfault_drake.systems.compiled as compiled
 from satfault_drake.ops import StagedOps, as_expression, expressions
 from satfault_drake.systems.block import Block, State, Switch
+from satfault_drake.systems.plan import (
+    emit_chain,
+    memory,
+    next_sample,
+    shared_plan,
+    switch_hold,
+)
 
 NAME = "fused_controller"
 INPUTS = "fused_inputs"  # the output port the log samples (the controller's inputs)
-# A shared value read at k places is written into its readers when (k - 1) evaluations of
-# its expression cost at most this many nodes (_cost): repeating a few nodes costs less than
-# the variable it would otherwise be, copied into each later system's environment at every
-# evaluation and looked up there (README, Performance).
-INLINE_COST = 20
 _SIMPLE = (sym.ExpressionKind.Var, sym.ExpressionKind.Constant)
-# A variable's name in an expression's text: name(index), as MakeVectorVariable names them.
-_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\(\d+\)")
 
 
 @dc.dataclass
@@ -346,9 +343,8 @@ class _Fusion:
                 x = expressions(z)
             else:
                 x0 = np.asarray(state.initial, dtype=float)
-                z = sym.MakeVectorVariable(x0.size, block.name)
+                z, x = memory(block.name, x0)
                 self.memory.append(_Memory(block, z, x0))
-                x = expressions(z) + x0
             self.signals[block.name, state.port] = x
         for name in sorted(self.external):
             size = next(b.inputs[name] for b in self.blocks if name in b.inputs)
@@ -388,9 +384,7 @@ class _Fusion:
         if sampled:  # the next samples: x + T ẋ (projected), and the command to hold
             for m in self.memory:
                 x = expressions(m.variables) + m.x0
-                step = x + self.period * self.rates[m.block.name]
-                post = m.block.state.post_update
-                nxt.append((post(self.ops, step) if post else step) - m.x0)
+                nxt.append(next_sample(self.ops, m.block.state, x, self.rates[m.block.name], m.x0))
 
         builder: Any = _Recorder(parent)
         first = [v for name in sorted(self.inputs) for v in _vars(self.inputs[name])]
@@ -456,8 +450,7 @@ class _Fusion:
             for m in self.flags:
                 one = builder.AddSystem(ConstantVectorSource(np.ones(1)))
                 one.set_name(f"{m.block.name}_on")
-                at = m.block.state.at
-                flag = builder.AddSystem(ZeroOrderHold(1e9 * max(at, 1.0), 1, offset_sec=at))
+                flag = builder.AddSystem(switch_hold(m.block.state))
                 flag.set_name(f"{m.block.name}_switch")
                 builder.Connect(one.get_output_port(), flag.get_input_port())
                 flags.append(flag.get_output_port())
@@ -488,7 +481,8 @@ class _Fusion:
         signals = [(name, e.size) for name, e in outputs]
         if self.compiled:  # the same planned values, one compiled call for every sample
             values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
-            levels, finals = self._plan(values, first)
+            plan = shared_plan(self.ops.stages, values, first)
+            levels, finals = plan.levels, plan.finals
             unit = self.units["readouts"]
             name = f"readout{len(unit.sources) + 1}"
             unit.sources.append(compiled.c_source(first, self.t, levels, finals, name))
@@ -508,58 +502,6 @@ class _Fusion:
         diagram.set_name(f"{NAME}_readout")
         return Readout(diagram, signals, layout)
 
-    def _plan(
-        self, finals: list[sym.Expression], available: list[sym.Variable]
-    ) -> tuple[list[list[tuple[sym.Variable, sym.Expression]]], list[sym.Expression]]:
-        """The shared values the ``finals`` need from the ``available`` variables, grouped by
-        depth (a value is one level above the deepest value it reads), and the finals.
-
-        A value read at one place only, or one cheap enough to repeat (:data:`INLINE_COST`), is
-        written into its readers: it then costs no variable and no level, and each variable a
-        level passes on is copied into every later system's environment at every evaluation.
-        """
-        defs: dict[int, tuple[sym.Variable, sym.Expression]] = {}
-        for variables, exprs in self.ops.stages:  # a stage reads only earlier stages
-            for v, e in zip(variables, exprs, strict=True):
-                defs[v.get_id()] = (v, e)
-        have = {v.get_id() for v in available}
-
-        def reads(e: sym.Expression) -> set[int]:
-            return {v.get_id() for v in e.GetVariables() if v.get_id() in defs} - have
-
-        needed: set[int] = set()
-        todo = [i for f in finals for i in reads(f)]
-        while todo:
-            i = todo.pop()
-            if i not in needed:
-                needed.add(i)
-                todo.extend(reads(defs[i][1]))
-        readers = [defs[i][1] for i in needed] + list(finals)
-        # each variable's occurrences in the readers' text, one pass over it
-        names = collections.Counter(m for e in readers for m in _NAME.findall(str(e)))
-        occurrences = {i: names[str(defs[i][0])] for i in needed}
-        inlined: dict[int, sym.Expression] = {}
-        exprs: dict[int, sym.Expression] = {}
-        for i in (i for i in defs if i in needed):  # in definition order
-            exprs[i] = _substitute(defs[i][1], reads(defs[i][1]), inlined, defs)
-            k = occurrences[i]
-            if k == 1 or (k - 1) * _cost(exprs[i], INLINE_COST // max(k - 1, 1)) <= INLINE_COST:
-                inlined[i] = exprs[i]
-        out = [_substitute(f, reads(f), inlined, defs) for f in finals]
-        kept = {i: exprs[i] for i in exprs if i not in inlined}
-        depth: dict[int, int] = {}
-
-        def depth_of(i: int) -> int:
-            if i not in depth:
-                depth[i] = 1 + max((depth_of(j) for j in reads(kept[i])), default=0)
-            return depth[i]
-
-        for i in kept:
-            depth_of(i)
-        top = max(depth.values(), default=0)
-        levels = [[(defs[i][0], kept[i]) for i in kept if depth[i] == d] for d in range(1, top + 1)]
-        return levels, out
-
     def _chain(
         self,
         builder: DiagramBuilder,
@@ -570,24 +512,23 @@ class _Fusion:
         constant: bool,
     ) -> OutputPort:
         """Systems computing the ``finals`` from ``source`` (whose values are the variables
-        ``carried``): a level of shared values per depth, each passing on what the levels
-        above it read, then one system for the finals; returns the finals' port."""
-        levels, finals = self._plan(finals, carried)
+        ``carried``), planned by :func:`~satfault_drake.systems.plan.shared_plan`: a level of
+        shared values per depth, each passing on what the levels above it read, then one
+        system for the finals (:func:`~satfault_drake.systems.plan.emit_chain`), or the
+        compiled loop; returns the finals' port."""
+        plan = shared_plan(self.ops.stages, finals, carried)
         if self.compiled and name == "hot":  # the loop as one compiled function
-            return self._compiled(builder, name, levels, finals, source, carried)
-        for d, level in enumerate(levels):
-            above = [e for later in levels[d + 1 :] for _, e in later] + finals
-            wanted = {v.get_id() for e in above for v in e.GetVariables()}
-            keep = [v for v in carried if v.get_id() in wanted]
-            outputs = [*(sym.Expression(v) for v in keep), *(e for _, e in level)]
-            system = _svs(f"{NAME}_{name}{d + 1}", carried, outputs, self.t, constant)
-            builder.AddSystem(system)
-            builder.Connect(source, system.get_input_port())
-            source, carried = system.get_output_port(), keep + [v for v, _ in level]
-        system = _svs(f"{NAME}_{name}", carried, finals, self.t, constant)
-        builder.AddSystem(system)
-        builder.Connect(source, system.get_input_port())
-        return system.get_output_port()
+            return self._compiled(builder, name, plan.levels, plan.finals, source, carried)
+        first, last = emit_chain(
+            builder,
+            plan,
+            carried,
+            lambda d: f"{NAME}_{name}" if d is None else f"{NAME}_{name}{d + 1}",
+            time=self.t,
+            constant=constant,
+        )
+        builder.Connect(source, first.get_input_port())
+        return last.get_output_port()
 
     def _compiled(
         self,
@@ -633,62 +574,5 @@ class _Fusion:
         return [(k, np.array([as_expression(e) for e in v])) for k, v in out.items()]
 
 
-def _cost(e: sym.Expression, limit: float = math.inf) -> float:
-    """The nodes Drake's interpreter visits to evaluate ``e`` (a shared subtree at each of its
-    occurrences), a product's factors counted again (each is a std::pow call); counted up to
-    just above ``limit`` only (a larger expression's cost is then some number above it)."""
-    cost, todo = 0, [e]
-    while todo and cost <= limit:
-        e = todo.pop()
-        kind = e.get_kind()
-        if kind in (sym.ExpressionKind.Var, sym.ExpressionKind.Constant):
-            cost += 1
-            continue
-        _, args = e.Unapply()
-        cost += 1 + (len(args) - 1 if kind == sym.ExpressionKind.Mul else 0)
-        todo.extend(a for a in args if isinstance(a, sym.Expression))
-    return cost
-
-
-def _substitute(
-    e: sym.Expression, reads: set[int], inlined: dict[int, sym.Expression], defs: dict
-) -> sym.Expression:
-    """``e`` with the inlined values it reads written in, in the order they were made (a
-    fixed order: the same expressions, to the sign of a zero, in every build, so the same
-    generated C and the compiled library's cache entry)."""
-    for i in sorted(reads):
-        if i in inlined:
-            e = e.Substitute(defs[i][0], inlined[i])
-    return e
-
-
 def _vars(exprs: np.ndarray) -> list[sym.Variable]:
     return [next(iter(e.GetVariables())) for e in exprs]
-
-
-def _svs(
-    name: str,
-    inputs: list[sym.Variable],
-    outputs: list,
-    time: sym.Variable,
-    constant: bool,
-) -> SymbolicVectorSystem:
-    """A stateless SymbolicVectorSystem; with ``constant``, one constant state (Drake 1.51 asks
-    every symbolic system of a diagram with continuous state for its derivatives; see
-    satfault_drake.systems.symbolic)."""
-    known = {v.get_id() for v in inputs} | {time.get_id()}
-    for e in outputs:
-        missing = [v for v in as_expression(e).GetVariables() if v.get_id() not in known]
-        assert not missing, (name, missing)
-    state: dict = {}
-    if constant:
-        z = sym.MakeVectorVariable(1, f"{name}_constant")
-        state = {"state": z, "dynamics": np.array([sym.Expression(0.0)])}
-    system = SymbolicVectorSystem(
-        time=time,
-        input=np.array(inputs),
-        output=np.array([as_expression(e) for e in outputs]),
-        **state,
-    )
-    system.set_name(name)
-    return system

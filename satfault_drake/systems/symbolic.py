@@ -33,12 +33,12 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import (
     Demultiplexer,
     Multiplexer,
-    SymbolicVectorSystem,
     ZeroOrderHold,
 )
 
-from satfault_drake.ops import StagedOps, as_expression, expressions
+from satfault_drake.ops import StagedOps, expressions
 from satfault_drake.systems.block import Block, Switch
+from satfault_drake.systems.plan import emit_chain, memory, next_sample, stage_plan, switch_hold
 
 
 class Inputs:
@@ -77,22 +77,21 @@ def _symbolic_system_of(block: Block, continuous: bool) -> Diagram:
     switch = isinstance(state, Switch)
     x0 = np.zeros(1) if switch else np.asarray(state.initial, dtype=float)
     if not switch and state.period is None:
-        z = sym.MakeVectorVariable(x0.size, name)
-        x = np.array([sym.Expression(v) + c for v, c in zip(z, x0, strict=True)])
+        z, x = memory(name, x0)
         outs, rate = block.equation(ops, u, x, now)
         outputs = [*_ordered(block, outs), (state.port, x)]
         return make_block(name, inputs, outputs, state=z, dynamics=rate, time=time, stages=stages)
     held = Inputs()
-    x = expressions(held.add(f"{name}_held", x0.size)) + x0
+    z, x = memory(f"{name}_held", x0)
+    held.ports.append((f"{name}_held", z))
     outs, rate = block.equation(ops, u, x, now)
     if switch:  # the flag's next value is [t >= at]; its hold samples it once, at `at`
         next_inputs, z_next = held, [sym.if_then_else(t >= state.at, 1.0, x[0])]
-        hold = ZeroOrderHold(1e9 * max(state.at, 1.0), 1, offset_sec=state.at)
+        hold = switch_hold(state)
     else:
         next_inputs = Inputs()
         next_inputs.ports = held.ports + inputs.ports
-        step = rate if state.difference else x + state.period * rate
-        z_next = (state.post_update(ops, step) if state.post_update else step) - x0
+        z_next = next_sample(ops, state, x, rate, x0)
         hold = ZeroOrderHold(state.period, x0.size, offset_sec=0.0)
     builder = DiagramBuilder()
     update_targets, update_outs = _add_block(
@@ -165,51 +164,41 @@ def _add_block(
 
     ``state`` are the variables z with ż = dynamics; ``outputs`` are (port name,
     expressions) in port order. ``stages`` (from :class:`StagedOps`) are computed first, in
-    order, each by its own system: a chain, the first fed by the block's inputs, each passing
-    on, with its own values, those of its inputs that a later system reads (a symbolic
-    system's cost grows with the variables it is fed, so each is fed only those). A system
-    without state gets a constant one when ``constant`` (a diagram with continuous state).
+    order, each by its own system (:func:`~satfault_drake.systems.plan.stage_plan`, emitted
+    by :func:`~satfault_drake.systems.plan.emit_chain`), the first fed by the block's inputs.
+    A system without state gets a constant one when ``constant`` (a diagram with continuous
+    state).
     """
-    exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
-    options = dict(time=time, constant=constant)
-    if not stages:
-        ins, outs = _symbolic_system(
-            builder, f"{name}_math", inputs, outputs, state=state, dynamics=dynamics, **options
-        )
-        for port_name, _ in inputs.ports:
-            exported[port_name].append(ins[port_name])
-        return exported, {port_name: outs[port_name] for port_name, _ in outputs}
-    # The variables each system of the chain must pass on: those read after it.
-    last = [as_expression(e) for _, e in outputs for e in np.asarray(e, dtype=object).ravel()]
-    last += [as_expression(e) for e in (dynamics if dynamics is not None else [])]
-    read = {v.get_id() for e in last for v in e.GetVariables()}
-    later: list[set[int]] = []
-    for _, exprs in reversed(stages):
-        later.append(set(read))
-        read |= {v.get_id() for e in exprs for v in e.GetVariables()}
-    later.reverse()
-    feed, source = inputs, None
-    carried = [v for _, variables in inputs.ports for v in variables]
-    for k, (variables, exprs) in enumerate(stages):
-        kept = [v for v in carried if v.get_id() in later[k]]
-        values = np.concatenate([expressions(np.array(kept, dtype=object)), exprs])
-        ins, outs = _symbolic_system(
-            builder, f"{name}_stage{k}", feed, [("value", values)], **options
-        )
-        if source is None:
-            for port_name, _ in inputs.ports:
-                exported[port_name].append(ins[port_name])
-        else:
-            builder.Connect(source, ins["carried"])
-        carried = kept + list(variables)
-        feed = Inputs()
-        feed.ports = [("carried", np.array(carried, dtype=object))]
-        source = outs["value"]
-    ins, outs = _symbolic_system(
-        builder, f"{name}_math", feed, outputs, state=state, dynamics=dynamics, **options
+    finals = [e for _, e in outputs for e in np.asarray(e, dtype=object).ravel()]
+    first, last = emit_chain(
+        builder,
+        stage_plan(stages or [], finals),
+        [v for _, variables in inputs.ports for v in variables],
+        lambda k: f"{name}_math" if k is None else f"{name}_stage{k}",
+        time=time,
+        constant=constant,
+        state=state,
+        dynamics=dynamics,
     )
-    builder.Connect(source, ins["carried"])
-    return exported, {port_name: outs[port_name] for port_name, _ in outputs}
+    exported: dict[str, list] = {port_name: [] for port_name, _ in inputs.ports}
+    sizes = [len(v) for _, v in inputs.ports]
+    if len(sizes) == 1:
+        exported[inputs.ports[0][0]].append(first.get_input_port())
+    elif len(sizes) > 1:
+        mux = builder.AddSystem(Multiplexer(input_sizes=sizes))
+        mux.set_name(f"{first.get_name()}_inputs")
+        builder.Connect(mux.get_output_port(0), first.get_input_port())
+        for k, (port_name, _) in enumerate(inputs.ports):
+            exported[port_name].append(mux.get_input_port(k))
+    out_sizes = [np.asarray(e, dtype=object).size for _, e in outputs]
+    if len(out_sizes) == 1:
+        return exported, {outputs[0][0]: last.get_output_port()}
+    demux = builder.AddSystem(Demultiplexer(output_ports_sizes=out_sizes))
+    demux.set_name(f"{last.get_name()}_outputs")
+    builder.Connect(last.get_output_port(), demux.get_input_port(0))
+    return exported, {
+        port_name: demux.get_output_port(k) for k, (port_name, _) in enumerate(outputs)
+    }
 
 
 def _export(builder: DiagramBuilder, targets: dict[str, list], outputs: dict) -> None:
@@ -220,60 +209,3 @@ def _export(builder: DiagramBuilder, targets: dict[str, list], outputs: dict) ->
             builder.ConnectInput(port_name, port)
     for port_name, port in outputs.items():
         builder.ExportOutput(port, port_name)
-
-
-def _symbolic_system(
-    builder: DiagramBuilder,
-    name: str,
-    inputs: Inputs,
-    outputs: list[tuple[str, np.ndarray]],
-    *,
-    state: np.ndarray | None = None,
-    dynamics: np.ndarray | None = None,
-    time: sym.Variable | None = None,
-    constant: bool = True,
-) -> tuple[dict, dict]:
-    """One SymbolicVectorSystem, with a Multiplexer and a Demultiplexer for named ports, added
-    to ``builder``; returns its input ports and output ports by name."""
-    input_vars = (
-        np.concatenate([v for _, v in inputs.ports]) if inputs.ports else np.zeros(0, dtype=object)
-    )
-    output_exprs = np.concatenate([np.asarray(e, dtype=object).ravel() for _, e in outputs])
-    output_exprs = np.array([as_expression(e) for e in output_exprs])
-    kwargs = {}
-    if time is not None:
-        kwargs["time"] = time
-    if state is None and constant:
-        # Drake 1.51 asks every SymbolicVectorSystem of a diagram with continuous state for
-        # its time derivatives, and a system without state fails that check: a stateless block
-        # there gets one constant state (ż = 0), which changes nothing it computes.
-        state = sym.MakeVectorVariable(1, f"{name}_constant")
-        dynamics = np.array([0.0])
-    if state is not None:
-        kwargs["state"] = state
-        kwargs["dynamics"] = np.array([as_expression(e) for e in dynamics])
-    if input_vars.size:
-        kwargs["input"] = input_vars
-    system = SymbolicVectorSystem(output=output_exprs, **kwargs)
-    system.set_name(name)
-    builder.AddSystem(system)
-    ins, outs = {}, {}
-    sizes = [len(v) for _, v in inputs.ports]
-    if len(sizes) == 1:
-        ins[inputs.ports[0][0]] = system.get_input_port()
-    elif len(sizes) > 1:
-        mux = builder.AddSystem(Multiplexer(input_sizes=sizes))
-        mux.set_name(f"{name}_inputs")
-        builder.Connect(mux.get_output_port(0), system.get_input_port())
-        for k, (port_name, _) in enumerate(inputs.ports):
-            ins[port_name] = mux.get_input_port(k)
-    out_sizes = [np.asarray(e, dtype=object).size for _, e in outputs]
-    if len(out_sizes) == 1:
-        outs[outputs[0][0]] = system.get_output_port()
-    else:
-        demux = builder.AddSystem(Demultiplexer(output_ports_sizes=out_sizes))
-        demux.set_name(f"{name}_outputs")
-        builder.Connect(system.get_output_port(), demux.get_input_port(0))
-        for k, (port_name, _) in enumerate(outputs):
-            outs[port_name] = demux.get_output_port(k)
-    return ins, outs
