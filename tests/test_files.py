@@ -44,7 +44,7 @@ def test_cli_reports_any_bad_input_as_one_line(capsys, monkeypatch):
     def refuse(args):
         raise RunFolderError("somewhere: no such run folder\n(second line)")
 
-    monkeypatch.setattr(cli, "cmd_plot", refuse)
+    monkeypatch.setattr(cli.plot, "cmd_plot", refuse)
     assert cli.main(["plot", "x"]) == 2
     err = capsys.readouterr().err
     assert err == "satfault: error: somewhere: no such run folder (second line)\n"

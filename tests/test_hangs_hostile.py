@@ -332,7 +332,7 @@ def test_main_prints_a_line_for_a_system_exit_with_a_message(capsys, monkeypatch
     def drake_failure(args: object) -> int:
         raise SystemExit("Failure at x.h:1 in SetPositions(): condition 'AllFinite(q)' failed.")
 
-    monkeypatch.setattr(cli, "cmd_run", drake_failure)
+    monkeypatch.setattr(cli.run, "cmd_run", drake_failure)
     assert main(["run", str(FIG3)]) == 2
     assert_one_line_error(capsys.readouterr().err, "AllFinite(q)")
 

@@ -113,7 +113,7 @@ def test_golden_update_leaves_an_unchanged_golden_untouched(tmp_path, capsys):
 
 
 def test_golden_checks_the_runs_on_another_backend(tmp_path):
-    from satfault_drake.cli import GOLDEN_BACKENDS
+    from satfault_drake.cli.golden import GOLDEN_BACKENDS
     from satfault_drake.scenario import BACKENDS
 
     assert GOLDEN_BACKENDS == BACKENDS

@@ -113,14 +113,17 @@ def quick_tools(monkeypatch):
     stand-ins: their own work is tested elsewhere; here only where their output goes."""
     from matplotlib.figure import Figure
 
-    from satfault_drake import bench, cli, identify, plotting
+    from satfault_drake import bench, identify, plotting
+    from satfault_drake.cli import figures as cli_figures
     from satfault_drake.sweep import executors, heatmap
     from satfault_drake.sweep import run as sweep_run
 
     def small(*args, **kwargs):
         return Figure(figsize=(1, 1))
 
-    monkeypatch.setattr(cli, "_paper_figures", lambda runs: {n: small() for n in cli.FIGURE_FILES})
+    monkeypatch.setattr(
+        cli_figures, "_paper_figures", lambda runs: {n: small() for n in cli_figures.FIGURE_FILES}
+    )
     monkeypatch.setattr(plotting, "fig_quick_look", small)
     monkeypatch.setattr(heatmap, "plot_heatmap", small)
     monkeypatch.setattr(bench, "run_bench", lambda *a, **k: {"rows": [], "targets": []})
