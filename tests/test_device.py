@@ -26,6 +26,7 @@ from satfault_drake.device.messages import (
     read_status,
     status_message,
 )
+from satfault_drake.device.pacing import Pacer, application_time
 from satfault_drake.files import parse_set
 from satfault_drake.scenario import load_scenario
 from satfault_drake.simulate import run_simulation
@@ -144,6 +145,16 @@ def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
     for name in ("q", "v", "e", "tau_cmd", "theta_hat", "delta_hat", "xi", "V"):
         assert np.abs(ctl[name] - off[name]).max() <= 1e-6, name
     assert summary(ctl_out)["status"] == summary(dev_out)["status"] == "completed"
+    # each command applied from the tick of the status it answers: the zero-order hold
+    messages = dict(np.load(dev_out / "messages.npz"))
+    applied = np.isfinite(messages["command_applied_t"])
+    assert applied.sum() == dev["t"].size  # (one a tick, the status of t = 10 s's too)
+    assert np.allclose(
+        messages["command_applied_t"][applied],
+        messages["command_utime"][applied] * 1e-6,
+        rtol=0,
+        atol=1e-12,
+    )
     # a command one period late (the real-time loop's) is far outside the tolerance
     late = offline("duration=2", "actuation.delay_periods=1")
     index = at_times(dev, late["t"])
@@ -224,6 +235,21 @@ def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
         ctl["counts"]["statuses_received"] - ctl["counts"]["statuses_skipped"]
     )
     assert 0 < timing["loop_period_us"]["p50"] <= timing["loop_period_us"]["p99"]
+    assert timing["compute_cpu_us"]["count"] == timing["compute_us"]["count"]
+    # a command applies when it arrives: after the status it answers, never before the
+    # device time it arrived at unless the device was behind (then from the tick it is
+    # integrating to); the held torque at each tick is the last command applied by then
+    messages = dict(np.load(dev_out / "messages.npz"))
+    good = (messages["command_utime"] >= 0) & np.isfinite(messages["command_applied_t"])
+    applied_t = messages["command_applied_t"][good]
+    arrived_t = messages["command_t"][good]
+    status_t = messages["command_utime"][good] * 1e-6
+    handshake = status_t == 0.0  # (the first status, answered before the run's clock starts)
+    assert np.all(applied_t[~handshake] > status_t[~handshake]) and handshake.any()
+    on_tick = np.isclose(applied_t / T, np.round(applied_t / T), rtol=0, atol=1e-6)
+    assert np.all((applied_t >= arrived_t - 1e-9) | on_tick)
+    if dev["timing"]["on_time_fraction"] >= 0.9:  # the machine gave the device its periods
+        assert np.mean(~on_tick) > 0.5  # most within the period, as they came
     late = offline("duration=5", "actuation.delay_periods=1")
     tail = ctl["metrics"]["tail_s"]
     if stopped.any() or dev["timing"]["on_time_fraction"] < 0.9:  # the machine fell behind
@@ -457,3 +483,74 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, needles):
     assert result.returncode == 2
     assert_one_line_error(result.stderr, *needles)
     assert not out.exists()
+
+
+class FakeClock:
+    """A clock that only sleeps move, each sleep waking ``overshoot`` late."""
+
+    def __init__(self, overshoot: float = 0.0) -> None:
+        self.now, self.overshoot, self.sleeps = 100.0, overshoot, []
+
+    def __call__(self) -> float:
+        self.now += 1e-7  # (reading the clock takes a little time: a spin ends)
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        assert seconds > 0
+        self.sleeps.append((self.now, seconds))
+        self.now += seconds + self.overshoot
+
+
+@pytest.mark.parametrize("overshoot", [0.0, 80e-6, 3e-3])
+def test_the_pacer_sleeps_to_just_before_a_deadline_then_spins(overshoot):
+    clock = FakeClock(overshoot)
+    pacer = Pacer(clock, clock.sleep, spin_s=200e-6, poll_s=50e-6)
+    deadline = clock.now + 1e-3
+    assert pacer.wait_until(deadline) is False
+    assert clock.now >= deadline
+    # one sleep, ending SPIN_S before the deadline; the rest spun (or, woken past it, none)
+    assert len(clock.sleeps) == 1
+    start, nap = clock.sleeps[0]
+    assert start + nap == pytest.approx(deadline - 200e-6, abs=1e-6)
+    if overshoot < 200e-6:
+        assert clock.now - deadline < 1e-6  # spun to the deadline, not slept past it
+    # a deadline already past: no sleep
+    clock.sleeps.clear()
+    assert pacer.wait_until(clock.now - 1e-3) is False and not clock.sleeps
+
+
+def test_the_pacer_polls_while_it_waits_and_stops_when_the_poll_says_so():
+    clock = FakeClock()
+    pacer = Pacer(clock, clock.sleep, spin_s=200e-6, poll_s=50e-6)
+    calls: list[float] = []
+
+    def poll() -> bool:
+        calls.append(clock.now)
+        return clock.now >= start + 420e-6  # (the period's command came)
+
+    start = clock.now
+    assert pacer.wait_until(start + 1e-3, poll) is True
+    assert start + 420e-6 <= clock.now < start + 480e-6  # within a poll interval of it
+    assert all(nap <= 50e-6 + 1e-12 for _, nap in clock.sleeps)
+    assert np.diff(calls).max() <= 50e-6 + 1e-6
+    # no command: the poll runs to the deadline, spinning its last SPIN_S
+    calls.clear()
+    start = clock.now
+
+    def never() -> bool:
+        calls.append(clock.now)
+        return False
+
+    assert pacer.wait_until(start + 1e-3, never) is False
+    assert clock.now >= start + 1e-3 and calls[-1] > start + 1e-3 - 200e-6
+
+
+def test_a_command_applies_at_its_arrival_within_the_period_being_integrated():
+    clock0, t_k, t_next = 50.0, 0.004, 0.005
+    # on time: the device time of its arrival
+    assert application_time(clock0 + 0.0043, clock0, t_k, t_next) == pytest.approx(0.0043)
+    # the arm already integrated past its arrival (the device was busy): from the arm's time
+    assert application_time(clock0 + 0.0041, clock0, 0.0042, t_next) == 0.0042
+    # arrived past the tick being integrated to (the device behind the wall clock): the tick
+    assert application_time(clock0 + 0.0071, clock0, t_k, t_next) == t_next
+    assert application_time(clock0 + 0.0071, clock0, t_next, t_next) == t_next

@@ -1,9 +1,10 @@
 """The performance page's table, made from the bench's JSON files in ``docs/bench/``.
 
-Each ``docs/bench/*.json`` is a report written by ``satfault bench --out``; at build time it
-becomes ``docs/_generated/bench_NAME.md``: the command, the date and the machine it records,
-and its table as ``satfault bench`` prints it. The page includes those files, so a number on
-it is one the bench measured.
+Each ``docs/bench/*.json`` is a report written by ``satfault bench --out`` (its ``rows``, the
+``arms`` of ``--arms`` or the ``realtime`` rows of ``--realtime``); at build time it becomes
+``docs/_generated/bench_NAME.md``: the command, the date and the machine it records, and its
+table as ``satfault bench`` prints it. The page includes those files, so a number on it is
+one the bench measured.
 """
 
 from __future__ import annotations
@@ -13,6 +14,9 @@ from pathlib import Path
 from typing import Any
 
 from satfault_drake import bench
+from satfault_drake.device import bench as realtime
+
+KINDS = ("rows", "arms", "realtime")  # a bench report has one of these
 
 
 def render(report: dict[str, Any]) -> str:
@@ -32,6 +36,8 @@ def render(report: dict[str, Any]) -> str:
     ]
     if "arms" in report:
         table = bench.format_arm_cost_table(report["arms"])
+    elif "realtime" in report:
+        table = realtime.format_realtime_table(report["realtime"])
     else:
         table = bench.format_table(report)
     return "\n".join(head) + table + "\n"
@@ -43,7 +49,7 @@ def _generate(app: Any) -> None:
     out.mkdir(exist_ok=True)
     for path in sorted((docs / "bench").glob("*.json")):
         report = json.loads(path.read_text())
-        if "rows" not in report and "arms" not in report:
+        if not any(kind in report for kind in KINDS):
             continue  # not a bench report (suite.json: the test suite's time)
         (out / f"bench_{path.stem}.md").write_text(render(report))
 

@@ -1,7 +1,13 @@
 """``satfault bench --realtime``: the two-process run of a 1 kHz scenario, in real time, one
 row per controller backend (README, "The device over LCM"): the periods on time, the
-end-to-end latency, the controller's compute per step and the tracking against the offline
-run with the command one period late, with the machine's load."""
+end-to-end latency, the controller's compute per step (in wall and in CPU time) and the
+tracking against the offline run with the command one period late, with the machine's load.
+
+The real-time loop applies each command when it arrives, a fraction of a period after the
+status it answers; the scenario's ``actuation`` delays by whole periods only (0 or 1), so the
+comparison is the offline run with one period (the measured delay rounded up, when its p99 is
+under a period, as the row's ``command_delay_us`` shows); the run with none is in the row
+too."""
 
 from __future__ import annotations
 
@@ -82,10 +88,12 @@ def realtime_rows(
     from satfault_drake.scenario import load_scenario
     from satfault_drake.simulate import run_simulation
 
-    late = load_scenario(
-        REALTIME_SCENARIO, overrides={"duration": duration, "actuation.delay_periods": 1}
-    )
-    offline = run_simulation(late).summary["metrics"]["mean_e_tail"]
+    def offline_run(delay_periods: int) -> float:
+        overrides = {"duration": duration, "actuation.delay_periods": delay_periods}
+        late = load_scenario(REALTIME_SCENARIO, overrides=overrides)
+        return float(run_simulation(late).summary["metrics"]["mean_e_tail"])
+
+    offline, offline_no_delay = offline_run(1), offline_run(0)
     rows = []
     for backend in backends:
         with tempfile.TemporaryDirectory(prefix="satfault-realtime-") as tmp:
@@ -110,13 +118,19 @@ def realtime_rows(
             "controller_on_time": t["on_time_fraction"],
             "latency_us": t["latency_us"],
             "compute_us": t["compute_us"],
+            "compute_cpu_us": t.get("compute_cpu_us"),
+            "device_tick_lateness_us": dev["timing"]["tick_lateness_us"],
+            "device_loop_cpu_per_tick_us": dev["timing"].get("loop_cpu_per_tick_us"),
+            "command_delay_us": dev["timing"].get("command_delay_us"),
             "loop_period_us": t["loop_period_us"],
             "round_trip_us": dev["timing"]["round_trip_us"],
             "deadline_misses": t["deadline_misses"],
             "statuses_lost": ctl["counts"]["statuses_lost"],
             "stale_periods": dev["counts"]["stale_periods"],
+            "statuses_skipped_late": dev["counts"].get("statuses_skipped_late"),
             "mean_e_tail": tracking,
             "offline_mean_e_tail": offline,
+            "offline_mean_e_tail_no_delay": offline_no_delay,
             "tracking_ratio": tracking / offline if tracking is not None else None,
             "machine_load": {"device": dev["machine_load"], "controller": ctl["machine_load"]},
         }
@@ -136,26 +150,31 @@ def realtime_rows(
     return rows
 
 
+def _us(d: dict[str, Any] | None, key: str) -> str:
+    value = (d or {}).get(key)
+    return "–" if value is None else f"{value:.0f}"
+
+
 def format_realtime_table(rows: list[dict[str, Any]]) -> str:
-    """The rows as a Markdown table."""
+    """The rows as a Markdown table (a statistic a row's run did not record: –)."""
     head = (
         "| backend | on time (device, controller) | latency p50 / p99 [µs] | compute p50 / p99 "
-        "[µs] | round trip p99 [µs] | lost, stale | ‖e‖ ratio | load (1 min) |\n"
-        "|---|---|---|---|---|---|---|---|"
+        "[µs] | compute CPU p99 [µs] | command delay p50 / p99 [µs] | round trip p99 [µs] | "
+        "lost, stale | ‖e‖ ratio | load (1 min) |\n"
+        "|---|---|---|---|---|---|---|---|---|---|"
     )
     lines = [head]
     for r in rows:
-        if "latency_us" not in r:
-            lines.append(f"| {r['backend']} | {r['status']} | | | | | | |")
+        ratio = r.get("tracking_ratio")
+        if "latency_us" not in r or ratio is None:
+            lines.append(f"| {r['backend']} | {r['status']} |" + " |" * 8)
             continue
-        lat, comp = r["latency_us"], r["compute_us"]
-        ratio = r["tracking_ratio"]
+        lat, comp, delay = r["latency_us"], r["compute_us"], r.get("command_delay_us")
         lines.append(
             f"| {r['backend']} | {r['device_on_time']:.3f}, {r['controller_on_time']:.3f} | "
-            f"{lat['p50']:.0f} / {lat['p99']:.0f} | {comp['p50']:.0f} / {comp['p99']:.0f} | "
-            f"{r['round_trip_us']['p99']:.0f} | {r['statuses_lost']}, {r['stale_periods']} | "
+            f"{_us(lat, 'p50')} / {_us(lat, 'p99')} | {_us(comp, 'p50')} / {_us(comp, 'p99')} | "
+            f"{_us(r.get('compute_cpu_us'), 'p99')} | {_us(delay, 'p50')} / {_us(delay, 'p99')} | "
+            f"{_us(r['round_trip_us'], 'p99')} | {r['statuses_lost']}, {r['stale_periods']} | "
             f"{ratio:.2f} | {r['machine_load']['device']['before'][0]:.1f} |"
-            if ratio is not None
-            else f"| {r['backend']} | {r['status']} | | | | | | |"
         )
     return "\n".join(lines)

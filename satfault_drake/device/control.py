@@ -13,12 +13,13 @@ for ``device.status_timeout_periods`` periods (in --lockstep, device.lockstep_ti
 the first, device.start_timeout), ``interrupted`` on SIGINT or SIGTERM: each stop but
 ``completed`` first sends a zero-torque command. The run folder is ``satfault run``'s
 (``log.npz``, ``summary.json`` with the tracking metrics, ``scenario.yaml``), the summary adding
-``timing`` and ``counts``, and ``timing.npz`` (per status: arrival, loop period, compute time,
-end-to-end latency).
+``timing`` and ``counts``, and ``timing.npz`` (per status: arrival, compute time, in wall and
+in CPU time, end-to-end latency).
 """
 
 from __future__ import annotations
 
+import gc
 import time
 
 import numpy as np
@@ -83,12 +84,18 @@ def run_control(
     period_us = T * 1e6
     last_k = int(round(scenario.duration / T))
 
-    inbox: list[tuple[float, bytes]] = []
-    lcm.Subscribe(config.status_channel, lambda data: inbox.append((time.perf_counter(), data)))
+    inbox: list[tuple[float, float, bytes]] = []  # (arrival, its thread CPU time, data)
+
+    def receive(data: bytes) -> None:
+        inbox.append((time.perf_counter(), time.thread_time(), data))
+
+    lcm.Subscribe(config.status_channel, receive)
     refused = {k: 0 for k in REFUSALS}
     counts = {"statuses_received": 0, "statuses_lost": 0, "statuses_skipped": 0}
     counts |= {"statuses_repeated": 0, "commands_sent": 0}
-    rows: dict[str, list[float]] = {k: [] for k in ("utime", "arrival", "compute", "latency")}
+    rows: dict[str, list[float]] = {
+        k: [] for k in ("utime", "arrival", "compute", "compute_cpu", "latency")
+    }
     status, reason = "completed", ""
     last: Status | None = None
     last_arrival = time.perf_counter()
@@ -102,6 +109,8 @@ def run_control(
         counts["commands_sent"] += 1
 
     simulator.Initialize()
+    gc.disable()  # (a collection would pause the loop for milliseconds as its lists grow)
+    cpu0 = time.process_time()
     try:
         while True:
             if last is None:
@@ -119,8 +128,8 @@ def run_control(
                 break
             # the newest good status; the ones before it are late
             batch, inbox[:] = list(inbox), []
-            chosen: tuple[float, Status] | None = None
-            for arrival, data in batch:
+            chosen: tuple[float, float, Status] | None = None
+            for arrival, cpu, data in batch:
                 got = read_status(data, n)
                 if isinstance(got, str):
                     refused[got] += 1
@@ -132,10 +141,10 @@ def run_control(
                 seen_k = k if seen_k is None else max(seen_k, k)
                 if chosen is not None:
                     counts["statuses_skipped"] += 1
-                chosen = (arrival, got)
+                chosen = (arrival, cpu, got)
             if chosen is None:
                 continue
-            arrival, got = chosen
+            arrival, cpu, got = chosen
             if last is not None and got.utime < last.utime:
                 counts["statuses_skipped"] += 1
                 continue
@@ -149,11 +158,12 @@ def run_control(
             applied_port.FixValue(context, got.tau_applied)
             tau = tau_port.Eval(context)
             send(got.utime, tau)
-            sent = time.perf_counter()
+            sent, cpu_sent = time.perf_counter(), time.thread_time()
             wall_sent = time.time()
             rows["utime"].append(got.utime)
             rows["arrival"].append(arrival - wall0)
             rows["compute"].append(sent - arrival)
+            rows["compute_cpu"].append(cpu_sent - cpu)
             rows["latency"].append(wall_sent - got.robot_utime * 1e-6)
             last, last_arrival = got, arrival
             if k % log_every == 0 and k != logged_k:
@@ -166,6 +176,9 @@ def run_control(
         status, reason = "interrupted", "interrupted by a signal"
     except Exception as e:  # a block's (a singular matrix, say): stop safely, keep the log
         status, reason = "failed", describe(e)
+    finally:
+        gc.enable()
+    loop_cpu_s = time.process_time() - cpu0
     if status != "completed":  # zero torque, answering the last status
         send(last.utime if last is not None else 0, np.zeros(n))
     wall_s = time.perf_counter() - wall0
@@ -180,6 +193,11 @@ def run_control(
         "loop_period_us": distribution(loop_period),
         "on_time_fraction": float(np.mean(np.abs(off) <= ON_TIME_S)) if off.size else None,
         "compute_us": distribution(rows["compute"]),
+        # the same span in the process's CPU time: the step's own cost, without the time
+        # the operating system gave to other processes
+        "compute_cpu_us": distribution(rows["compute_cpu"]),
+        # the loop's CPU time per status answered
+        "loop_cpu_per_step_us": loop_cpu_s / len(rows["utime"]) * 1e6 if rows["utime"] else None,
         "latency_us": distribution(rows["latency"]),
         "deadline_misses": int(np.sum(np.array(rows["latency"]) > T)),
     }
@@ -208,6 +226,7 @@ def run_control(
         "utime": utime,
         "arrival": arrival,
         "compute": np.array(rows["compute"]),
+        "compute_cpu": np.array(rows["compute_cpu"]),
         "latency": np.array(rows["latency"]),
     }
     return Folder({"log.npz": log, "timing.npz": arrays}, summary, scenario), status

@@ -2,14 +2,20 @@
 
 It holds the device half of the scenario's diagram (``build_diagram(..., half="device")``:
 the MultibodyPlant, the actuator's saturation and loss of effectiveness (3)-(4), the device's
-``sensing`` and ``friction``), run by Drake's Simulator at a real-time rate of 1. At each servo
-tick t_k = k T it publishes the status (messages.py) and applies the last command it
-received, from that tick on (as FRI and libfranka read a command at the next cycle: the
-real-time loop is the sampled-data one with the command one period late, the offline
-scenario with ``actuation.delay_periods: 1``, when the round trip is under a period). In
-``--lockstep`` the simulator runs as fast as it can: the device publishes the status of t_k,
-waits for the command computed from it, and applies that command over [t_k, t_{k+1}) — the
-zero-order hold of the sampled-data simulation.
+``sensing`` and ``friction``), advanced by Drake's Simulator in real time. The loop keeps its
+own wall-clock schedule (pacing.py; the Simulator's own pacing returns from ``AdvanceTo`` as
+soon as the step's start is due, a period early): at each servo tick t_k = k T (wall time
+clock0 + t_k, slept to and spun the last ``SPIN_S``) it publishes the status (messages.py);
+then, polling the bus without blocking, it applies each command when it arrives: the arm is
+integrated to the command's arrival under the torque held until then, and the new command
+holds from there (pacing.application_time). Once the command answering the status of t_k
+has come, or ``GUARD_S`` before t_{k+1}, the arm is integrated to t_{k+1}; a command arriving
+later applies from t_{k+1}. Each command's application time is in ``messages.npz``. The
+real-time loop is therefore the sampled-data one with the command late by the round trip,
+between the offline scenario with ``actuation.delay_periods: 0`` and ``1`` when the round
+trip is under a period. In ``--lockstep`` the simulator runs as fast as it can: the device
+publishes the status of t_k, waits for the command computed from it, and applies that command
+over [t_k, t_{k+1}) — the zero-order hold of the sampled-data simulation.
 
 Its safety is the real drivers': a command computed from a status more than
 ``device.command_timeout_periods`` periods old means zero torque (each such stop counted,
@@ -20,12 +26,14 @@ messages both ways and delays the commands.
 
 The run folder: ``log.npz`` (per tick: t, the true q and v, the command held, the applied
 torque, the command's age, the mode), ``messages.npz`` (each command's arrival: wall time,
-device time, utime, outcome; each status's send time), ``summary.json`` and ``scenario.yaml``.
+device time, utime, outcome, the device time it applied from (NaN: never, a newer one came
+first or it was refused); each status's send time), ``summary.json`` and ``scenario.yaml``.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import gc
 import math
 import time
 from typing import Any
@@ -52,6 +60,7 @@ from satfault_drake.device.messages import (
     status_message,
     utime_of,
 )
+from satfault_drake.device.pacing import GUARD_S, Pacer, application_time
 from satfault_drake.diagram import build_diagram
 from satfault_drake.scenario import Scenario
 
@@ -134,7 +143,7 @@ def run_device(
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(scenario.simulator, simulator)
-    simulator.set_target_realtime_rate(0.0 if lockstep else 1.0)
+    simulator.set_target_realtime_rate(0.0)  # (real time: the loop's own schedule)
     root = simulator.get_mutable_context()
     context = half.GetMyMutableContextFromRoot(root)
     plant_context = built.plant.GetMyMutableContextFromRoot(root)
@@ -155,11 +164,12 @@ def run_device(
     rows: dict[str, list[Any]] = {k: [] for k in ("t", "state", "tau_cmd", "tau_applied")}
     ages, modes, late, sent_wall = [], [], [], []
     # per command arrival
-    arrivals: dict[str, list[Any]] = {k: [] for k in ("wall", "t", "utime", "outcome")}
+    arrivals: dict[str, list[Any]] = {k: [] for k in ("wall", "t", "utime", "outcome", "applied_t")}
     counts = {k: 0 for k in ("statuses_sent", "statuses_dropped", "commands_over_u_max")}
     # the drops of the run's statuses, not of the handshake's or the end's repeats
     counts["statuses_dropped_running"] = 0
     counts["statuses_resent"] = 0  # --lockstep: a status sent again, its command not come
+    counts["statuses_skipped_late"] = 0  # real time: a tick a period late, its status not sent
     refused = {k: 0 for k in REFUSALS}
     out_of_order = 0
     stale_events: list[dict[str, Any]] = []
@@ -168,20 +178,24 @@ def run_device(
     status_wall: dict[int, float] = {}  # utime -> perf_counter at its send
     fresh = np.zeros(SUCCESS_WINDOW, dtype=bool)
     current: Command | None = None  # the last good command received
+    unapplied: int | None = None  # its index in arrivals, until it applies
+    unapplied_nan: dict[str, Any] | None = None  # its event, if it is non-finite
     held = np.zeros(n)
     tau_applied_last = np.zeros(n)
     stale = False
     status, reason = "completed", ""
     wall0 = time.perf_counter()
     load_before = machine_load()
+    pacer = Pacer()
 
     def sim_time_of(wall: float) -> float:
         return wall - clock0 if not lockstep else root.get_time()
 
-    def take(now: float) -> bool:
-        """Moves the commands released by ``now`` from the inbox; True if a newer good one."""
-        nonlocal current, out_of_order
-        newer = False
+    def take(now: float) -> float | None:
+        """Moves the commands released by ``now`` from the inbox; the release time of the
+        newest one that became current (None: none did)."""
+        nonlocal current, out_of_order, unapplied, unapplied_nan
+        newer: float | None = None
         keep = []
         for a in inbox.pending:
             if a.release > now and a.data:
@@ -189,6 +203,7 @@ def run_device(
                 continue
             arrivals["wall"].append(a.wall - wall0)
             arrivals["t"].append(sim_time_of(a.wall) if started else 0.0)
+            arrivals["applied_t"].append(math.nan)
             if not a.data:
                 arrivals["utime"].append(-1)
                 arrivals["outcome"].append(OUTCOMES.index("dropped"))
@@ -208,19 +223,28 @@ def run_device(
                 continue
             if got.tau is None:
                 refused["non_finite"] += 1
+                # ("t": from when it applies, set by apply)
                 non_finite_events.append({"t": root.get_time(), "utime": got.utime})
                 arrivals["outcome"].append(OUTCOMES.index("non_finite"))
             else:
                 arrivals["outcome"].append(OUTCOMES.index("accepted"))
                 if (np.abs(got.tau) > u_max).any():
                     counts["commands_over_u_max"] += 1
-            current, newer = got, True
+            current, newer = got, a.release
+            unapplied = len(arrivals["wall"]) - 1
+            unapplied_nan = non_finite_events[-1] if got.tau is None else None
         inbox.pending = keep
         return newer
 
     def apply(t: float) -> int:
         """Chooses the torque to hold from ``t`` on; returns the mode."""
-        nonlocal held, stale
+        nonlocal held, stale, unapplied, unapplied_nan
+        if unapplied is not None:
+            arrivals["applied_t"][unapplied] = t
+            unapplied = None
+        if unapplied_nan is not None:
+            unapplied_nan["t"] = t
+            unapplied_nan = None
         if current is None:
             held = np.zeros(n)
             return MODE_IDLE
@@ -262,6 +286,8 @@ def run_device(
 
     started = ending = False
     clock0 = wall0
+    gc.disable()  # (a collection would pause the loop for milliseconds as its lists grow)
+    cpu0 = time.process_time()
     try:
         # The handshake: the status of t_0 until a first command answers it.
         deadline = time.perf_counter() + config.start_timeout
@@ -278,13 +304,33 @@ def run_device(
         if started:
             simulator.Initialize()
             clock0 = time.perf_counter()
-        k = 0
+        k, want, t_next = 0, 0, 0.0
+
+        def poll() -> bool:
+            """The window's poll: applies each command as it comes; True once the status of
+            t_k is answered."""
+            nonlocal tau_applied_last
+            lcm.HandleSubscriptions(0)
+            release = take(time.perf_counter())
+            if release is not None:
+                s = application_time(release, clock0, root.get_time(), t_next)
+                if s > root.get_time() + 1e-9:
+                    simulator.AdvanceTo(s)  # under the torque held until the command came
+                apply(s)
+                tau_port.FixValue(context, held)
+                tau_applied_last = applied_port.Eval(context).copy()
+            return current is not None and current.utime >= want
+
         while started:
             t_k = k * T
-            now = time.perf_counter()
             if k > 0 and not lockstep:
+                pacer.wait_until(clock0 + t_k)
+                now = time.perf_counter()
                 late.append((now - clock0) - t_k)
-                publish(k)
+                if now - clock0 < t_k + T:
+                    publish(k)
+                else:  # a period behind: this tick's status is not sent (the arm goes on)
+                    counts["statuses_skipped_late"] += 1
                 take(now)
             mode = apply(t_k)
             modes.append(mode)
@@ -301,7 +347,10 @@ def run_device(
             if k >= steps:
                 break
             t_next = (k + 1) * T
-            simulator.AdvanceTo(t_next)  # (real time: paced; the bus pumped at each step)
+            if not lockstep:  # the period's window: each command applied as it comes
+                want = utime_of(t_k)
+                pacer.wait_until(clock0 + t_next - GUARD_S, poll)
+            simulator.AdvanceTo(t_next)
             k += 1
             if lockstep and k <= steps:  # publish t_{k}, wait for its command
                 publish(k)
@@ -333,6 +382,9 @@ def run_device(
                 publish(steps)
     except KeyboardInterrupt:
         status, reason = "interrupted", "interrupted by a signal"
+    finally:
+        gc.enable()
+    loop_cpu_s = time.process_time() - cpu0
     wall_s = time.perf_counter() - wall0
     t_end = rows["t"][-1] if rows["t"] else 0.0
     state = np.array(rows["state"]).reshape(-1, 2 * n)
@@ -350,10 +402,13 @@ def run_device(
         "command_t": np.array(arrivals["t"], dtype=float),
         "command_utime": np.array(arrivals["utime"], dtype=np.int64),
         "command_outcome": np.array(arrivals["outcome"], dtype=np.int64),
+        "command_applied_t": np.array(arrivals["applied_t"], dtype=float),
         "outcomes": np.array(OUTCOMES),
         "status_wall": np.array(sent_wall, dtype=float),
     }
     lateness = np.array(late, dtype=float)
+    applied_delay = messages["command_applied_t"] - messages["command_utime"] * 1e-6
+    applied_delay = applied_delay[messages["command_utime"] >= 0]
     zero_after = [
         float(np.abs(log["tau_applied"][log["t"] >= e["t"] - 1e-12][:1]).max(initial=0.0))
         for e in stale_events
@@ -393,6 +448,11 @@ def run_device(
                 float(np.mean(np.abs(lateness) <= ON_TIME_S)) if lateness.size else None
             ),
             "round_trip_us": distribution(round_trips),
+            # each applied command's device time from its status's t_k to when it applied
+            # (the actuation delay the loop had; lockstep: 0)
+            "command_delay_us": distribution(applied_delay),
+            # the loop's CPU time per tick (the handshake's included)
+            "loop_cpu_per_tick_us": loop_cpu_s / len(rows["t"]) * 1e6 if rows["t"] else None,
         },
         "faults": dc.asdict(config.faults),
     }
