@@ -554,3 +554,47 @@ def test_a_command_applies_at_its_arrival_within_the_period_being_integrated():
     # arrived past the tick being integrated to (the device behind the wall clock): the tick
     assert application_time(clock0 + 0.0071, clock0, t_k, t_next) == t_next
     assert application_time(clock0 + 0.0071, clock0, t_next, t_next) == t_next
+
+
+def test_the_docs_render_a_realtime_bench_report(tmp_path):
+    """`satfault bench --realtime --out docs/bench/NAME.json` becomes the performance page's
+    table (docs/_ext/bench_doc.py), a row the bench could not finish saying so."""
+    import importlib.util
+    import types
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "bench_doc.py"
+    spec = importlib.util.spec_from_file_location("bench_doc", path)
+    assert spec is not None and spec.loader is not None
+    bench_doc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_doc)
+    dist = {"count": 100, "p50": 180.4, "p99": 263.2, "max": 400.0}
+    row = {
+        "backend": "compiled",
+        "status": ["completed", "completed"],
+        "device_on_time": 0.9951,
+        "controller_on_time": 0.9912,
+        "latency_us": dist,
+        "compute_us": {**dist, "p50": 61.0, "p99": 97.0},
+        "compute_cpu_us": {**dist, "p99": 88.0},
+        "command_delay_us": {**dist, "p50": 301.0, "p99": 733.0},
+        "round_trip_us": dist,
+        "statuses_lost": 3,
+        "stale_periods": 0,
+        "tracking_ratio": 0.93,
+        "machine_load": {"device": {"before": [0.42, 0.3, 0.2]}},
+    }
+    unfinished = {"backend": "symbolic", "status": "not finished within 420 s"}
+    report = {
+        "realtime": [row, unfinished],
+        "machine": {"date": "D", "cpus": 2, "load_average": [0.42, 0.3, 0.2]},
+        "command": "satfault bench --realtime --out docs/bench/realtime.json",
+    }
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "realtime.json").write_text(json.dumps(report))
+    bench_doc._generate(types.SimpleNamespace(srcdir=str(tmp_path)))
+    text = (tmp_path / "_generated" / "bench_realtime.md").read_text()
+    assert "satfault bench --realtime --out docs/bench/realtime.json" in text
+    assert "load average 0.42, 0.30, 0.20" in text
+    cells = "0.995, 0.991 | 180 / 263 | 61 / 97 | 88 | 301 / 733 | 263 | 3, 0 | 0.93 | 0.4"
+    assert f"| compiled | {cells} |" in text
+    assert "| symbolic | not finished within 420 s |" in text
