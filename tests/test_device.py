@@ -289,6 +289,39 @@ def test_controller_killed_the_device_applies_zero_torque_within_5_periods(tmp_p
     assert s["counts"]["stale_periods"] == int(stale.sum())
 
 
+def test_a_device_paused_past_its_ticks_catches_up_without_sending_their_statuses(tmp_path):
+    """The device stopped (SIGSTOP) for 0.3 s, 300 periods: on resuming, the ticks more than a
+    period late send no status (counted), every tick is still integrated and logged, the arm
+    is stopped on the stale command, and the device's schedule is the wall clock again (a
+    status for a time past the pause comes)."""
+    link = Link(8)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    # (the controller waits 5 s for a status: a loaded machine slows the device's catching up)
+    sets = ("duration=2.5", "device.status_timeout_periods=5000")
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets)
+    try:
+        t_pause = wait_for_status(link, 0.5)
+        os.kill(device.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(device.pid, signal.SIGCONT)
+        assert wait_for_status(link, t_pause + 0.5) > t_pause + 0.3
+        code, err = finish(control)
+        assert code == 0, err
+        assert finish(device)[0] == 0
+    finally:
+        stop_all(device, control)
+    dev, ctl = summary(dev_out), summary(ctl_out)
+    assert dev["status"] == ctl["status"] == "completed"
+    skipped = dev["counts"]["statuses_skipped_late"]
+    assert 100 <= skipped <= 2500
+    assert ctl["counts"]["statuses_lost"] >= skipped  # (never sent: the controller saw gaps)
+    log = dict(np.load(dev_out / "log.npz"))
+    assert np.allclose(np.diff(log["t"]), T, rtol=0, atol=1e-9) and log["t"][-1] == 2.5
+    assert dev["stale_events"] and np.all(log["tau_applied"][log["mode"] == 4] == 0.0)
+    assert dev["timing"]["tick_lateness_us"]["max"] >= 0.2e6  # (the pause)
+
+
 def test_device_killed_the_controller_stops_lost_device_with_its_log(tmp_path):
     link = Link(3)
     dev_out, ctl_out = tmp_path / "device", tmp_path / "control"

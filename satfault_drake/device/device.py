@@ -10,7 +10,9 @@ then, polling the bus without blocking, it applies each command when it arrives:
 integrated to the command's arrival under the torque held until then, and the new command
 holds from there (pacing.application_time). Once the command answering the status of t_k
 has come, or ``GUARD_S`` before t_{k+1}, the arm is integrated to t_{k+1}; a command arriving
-later applies from t_{k+1}. Each command's application time is in ``messages.npz``. The
+later applies from t_{k+1}. A tick more than a period late (a paused or starved process)
+sends no status and waits for nothing: the arm is integrated tick by tick, each logged, until
+the loop is back on the wall clock. Each command's application time is in ``messages.npz``. The
 real-time loop is therefore the sampled-data one with the command late by the round trip,
 between the offline scenario with ``actuation.delay_periods: 0`` and ``1`` when the round
 trip is under a period. In ``--lockstep`` the simulator runs as fast as it can: the device
@@ -304,7 +306,7 @@ def run_device(
         if started:
             simulator.Initialize()
             clock0 = time.perf_counter()
-        k, want, t_next = 0, 0, 0.0
+        k, want, t_next, behind = 0, 0, 0.0, False
 
         def poll() -> bool:
             """The window's poll: applies each command as it comes; True once the status of
@@ -327,10 +329,11 @@ def run_device(
                 pacer.wait_until(clock0 + t_k)
                 now = time.perf_counter()
                 late.append((now - clock0) - t_k)
-                if now - clock0 < t_k + T:
-                    publish(k)
-                else:  # a period behind: this tick's status is not sent (the arm goes on)
+                behind = now - clock0 >= t_k + T
+                if behind:  # a period late: this tick's status is not sent (the arm goes on)
                     counts["statuses_skipped_late"] += 1
+                else:
+                    publish(k)
                 take(now)
             mode = apply(t_k)
             modes.append(mode)
@@ -347,7 +350,7 @@ def run_device(
             if k >= steps:
                 break
             t_next = (k + 1) * T
-            if not lockstep:  # the period's window: each command applied as it comes
+            if not lockstep and not behind:  # the window: each command applied as it comes
                 want = utime_of(t_k)
                 pacer.wait_until(clock0 + t_next - GUARD_S, poll)
             simulator.AdvanceTo(t_next)
