@@ -193,7 +193,7 @@ def run_control(
         "loop_period_us": distribution(loop_period),
         "on_time_fraction": float(np.mean(np.abs(off) <= ON_TIME_S)) if off.size else None,
         "compute_us": distribution(rows["compute"]),
-        # the same span in the process's CPU time: the step's own cost, without the time
+        # the same span in the thread's CPU time: the step's own cost, without the time
         # the operating system gave to other processes
         "compute_cpu_us": distribution(rows["compute_cpu"]),
         # the loop's CPU time per status answered
