@@ -194,6 +194,63 @@ def test_lockstep_with_the_devices_encoders_and_friction_equals_the_offline_run(
     assert np.abs(ctl["q"] - off["q"]).max() > 0  # (the encoders' q, not the true one)
 
 
+def replay_switches(log, messages, scenario, limit: int):
+    """The periods of the device's log in which one command applied strictly within the period
+    (and none at its end), the two applied torques differing: for each, the period, the switch
+    time and the largest |Δv| at the period's end between the log and the arm integrated from
+    the log's state at the period's start (the device half, in this process) with the switch
+    at that time, at the period's start and at its end."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from satfault_drake.diagram import build_diagram
+
+    built = build_diagram(scenario, half="device")
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    root = simulator.get_mutable_context()
+    context = built.diagram.GetMyMutableContextFromRoot(root)
+    plant_context = built.plant.GetMyMutableContextFromRoot(root)
+    port = built.diagram.GetInputPort("tau_cmd")
+
+    def v_end(k: int, switch: float) -> np.ndarray:
+        root.SetTime(log["t"][k])
+        built.plant.SetPositions(plant_context, log["q"][k])
+        built.plant.SetVelocities(plant_context, log["v"][k])
+        port.FixValue(context, log["tau_cmd"][k])
+        simulator.Initialize()
+        if switch > log["t"][k] + 1e-12:
+            simulator.AdvanceTo(switch)
+        port.FixValue(context, log["tau_cmd"][k + 1])
+        simulator.AdvanceTo(log["t"][k + 1])
+        return built.plant.GetVelocities(plant_context)
+
+    applied = messages["command_applied_t"][np.isfinite(messages["command_applied_t"])]
+    period = np.floor(applied / T + 1e-9).astype(int)
+    per_period = np.bincount(period, minlength=log["t"].size + 1)
+    on_tick = np.isclose(applied / T, np.round(applied / T), rtol=0, atol=1e-6)
+    found = 0
+    for s_k, k in zip(applied[~on_tick], period[~on_tick], strict=True):
+        if (
+            k + 1 >= log["t"].size
+            or per_period[k] != 1
+            or per_period[k + 1]
+            and np.any(np.isclose(applied, (k + 1) * T, rtol=0, atol=1e-9))
+        ):
+            continue  # (another switch in the period, or one at its end)
+        if not (log["mode"][k] == 2 == log["mode"][k + 1]):
+            continue  # (zero torque on a stale command)
+        if np.abs(log["tau_applied"][k + 1] - log["tau_applied"][k]).max() < 1e-3:
+            continue  # (the two torques alike, or both saturated: no switch to tell)
+        errors = {
+            name: float(np.abs(v_end(k, t) - log["v"][k + 1]).max())
+            for name, t in (("at_arrival", s_k), ("at_t_k", k * T), ("at_t_k+1", (k + 1) * T))
+        }
+        yield int(k), float(s_k), errors
+        found += 1
+        if found >= limit:
+            return
+
+
 def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
     """5 s in real time: both complete; the device applies sat((1 − δ) τᵖ) of the command it
     holds, a command only after the status it answers, zero torque on every stale tick, and
@@ -250,6 +307,15 @@ def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
     assert np.all((applied_t >= arrived_t - 1e-9) | on_tick)
     if dev["timing"]["on_time_fraction"] >= 0.9:  # the machine gave the device its periods
         assert np.mean(~on_tick) > 0.5  # most within the period, as they came
+    # the arm under a command switched within a period: the device's logged state at the
+    # period's end is the arm integrated from its state at the period's start, the held
+    # torque switching at the recorded time, and not switching at either tick
+    checked = 0
+    for k, s_k, errors in replay_switches(log, messages, scenario, limit=20):
+        assert errors["at_arrival"] <= 1e-9, (k, s_k, errors)
+        assert min(errors["at_t_k"], errors["at_t_k+1"]) > 1e2 * max(errors["at_arrival"], 1e-9)
+        checked += 1
+    assert checked > 0 or dev["timing"]["on_time_fraction"] < 0.9
     late = offline("duration=5", "actuation.delay_periods=1")
     tail = ctl["metrics"]["tail_s"]
     if stopped.any() or dev["timing"]["on_time_fraction"] < 0.9:  # the machine fell behind
