@@ -26,6 +26,7 @@ from satfault_drake.device.messages import (
     read_status,
     status_message,
 )
+from satfault_drake.device.pacing import Pacer, application_time
 from satfault_drake.files import parse_set
 from satfault_drake.scenario import load_scenario
 from satfault_drake.simulate import run_simulation
@@ -144,6 +145,16 @@ def test_lockstep_equals_the_offline_sampled_data_simulation(tmp_path):
     for name in ("q", "v", "e", "tau_cmd", "theta_hat", "delta_hat", "xi", "V"):
         assert np.abs(ctl[name] - off[name]).max() <= 1e-6, name
     assert summary(ctl_out)["status"] == summary(dev_out)["status"] == "completed"
+    # each command applied from the tick of the status it answers: the zero-order hold
+    messages = dict(np.load(dev_out / "messages.npz"))
+    applied = np.isfinite(messages["command_applied_t"])
+    assert applied.sum() == dev["t"].size  # (one a tick, the status of t = 10 s's too)
+    assert np.allclose(
+        messages["command_applied_t"][applied],
+        messages["command_utime"][applied] * 1e-6,
+        rtol=0,
+        atol=1e-12,
+    )
     # a command one period late (the real-time loop's) is far outside the tolerance
     late = offline("duration=2", "actuation.delay_periods=1")
     index = at_times(dev, late["t"])
@@ -181,6 +192,63 @@ def test_lockstep_with_the_devices_encoders_and_friction_equals_the_offline_run(
     step = 2 * np.pi / np.array(data["sensing"]["counts_per_revolution"])
     assert np.all(np.abs(ctl["q"] - off["q"]) <= step / 2 + 1e-12)
     assert np.abs(ctl["q"] - off["q"]).max() > 0  # (the encoders' q, not the true one)
+
+
+def replay_switches(log, messages, scenario, limit: int):
+    """The periods of the device's log in which one command applied strictly within the period
+    (and none at its end), the two applied torques differing: for each, the period, the switch
+    time and the largest |Δv| at the period's end between the log and the arm integrated from
+    the log's state at the period's start (the device half, in this process) with the switch
+    at that time, at the period's start and at its end."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+
+    from satfault_drake.diagram import build_diagram
+
+    built = build_diagram(scenario, half="device")
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator, simulator)
+    root = simulator.get_mutable_context()
+    context = built.diagram.GetMyMutableContextFromRoot(root)
+    plant_context = built.plant.GetMyMutableContextFromRoot(root)
+    port = built.diagram.GetInputPort("tau_cmd")
+
+    def v_end(k: int, switch: float) -> np.ndarray:
+        root.SetTime(log["t"][k])
+        built.plant.SetPositions(plant_context, log["q"][k])
+        built.plant.SetVelocities(plant_context, log["v"][k])
+        port.FixValue(context, log["tau_cmd"][k])
+        simulator.Initialize()
+        if switch > log["t"][k] + 1e-12:
+            simulator.AdvanceTo(switch)
+        port.FixValue(context, log["tau_cmd"][k + 1])
+        simulator.AdvanceTo(log["t"][k + 1])
+        return built.plant.GetVelocities(plant_context)
+
+    applied = messages["command_applied_t"][np.isfinite(messages["command_applied_t"])]
+    period = np.floor(applied / T + 1e-9).astype(int)
+    per_period = np.bincount(period, minlength=log["t"].size + 1)
+    on_tick = np.isclose(applied / T, np.round(applied / T), rtol=0, atol=1e-6)
+    found = 0
+    for s_k, k in zip(applied[~on_tick], period[~on_tick], strict=True):
+        if (
+            k + 1 >= log["t"].size
+            or per_period[k] != 1
+            or per_period[k + 1]
+            and np.any(np.isclose(applied, (k + 1) * T, rtol=0, atol=1e-9))
+        ):
+            continue  # (another switch in the period, or one at its end)
+        if not (log["mode"][k] == 2 == log["mode"][k + 1]):
+            continue  # (zero torque on a stale command)
+        if np.abs(log["tau_applied"][k + 1] - log["tau_applied"][k]).max() < 1e-3:
+            continue  # (the two torques alike, or both saturated: no switch to tell)
+        errors = {
+            name: float(np.abs(v_end(k, t) - log["v"][k + 1]).max())
+            for name, t in (("at_arrival", s_k), ("at_t_k", k * T), ("at_t_k+1", (k + 1) * T))
+        }
+        yield int(k), float(s_k), errors
+        found += 1
+        if found >= limit:
+            return
 
 
 def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
@@ -224,6 +292,30 @@ def test_a_real_time_run_of_the_1khz_scenario_tracks(tmp_path):
         ctl["counts"]["statuses_received"] - ctl["counts"]["statuses_skipped"]
     )
     assert 0 < timing["loop_period_us"]["p50"] <= timing["loop_period_us"]["p99"]
+    assert timing["compute_cpu_us"]["count"] == timing["compute_us"]["count"]
+    # a command applies when it arrives: after the status it answers, never before the
+    # device time it arrived at unless the device was behind (then from the tick it is
+    # integrating to); the held torque at each tick is the last command applied by then
+    messages = dict(np.load(dev_out / "messages.npz"))
+    good = (messages["command_utime"] >= 0) & np.isfinite(messages["command_applied_t"])
+    applied_t = messages["command_applied_t"][good]
+    arrived_t = messages["command_t"][good]
+    status_t = messages["command_utime"][good] * 1e-6
+    handshake = status_t == 0.0  # (the first status, answered before the run's clock starts)
+    assert np.all(applied_t[~handshake] > status_t[~handshake]) and handshake.any()
+    on_tick = np.isclose(applied_t / T, np.round(applied_t / T), rtol=0, atol=1e-6)
+    assert np.all((applied_t >= arrived_t - 1e-9) | on_tick)
+    if dev["timing"]["on_time_fraction"] >= 0.9:  # the machine gave the device its periods
+        assert np.mean(~on_tick) > 0.5  # most within the period, as they came
+    # the arm under a command switched within a period: the device's logged state at the
+    # period's end is the arm integrated from its state at the period's start, the held
+    # torque switching at the recorded time, and not switching at either tick
+    checked = 0
+    for k, s_k, errors in replay_switches(log, messages, scenario, limit=20):
+        assert errors["at_arrival"] <= 1e-9, (k, s_k, errors)
+        assert min(errors["at_t_k"], errors["at_t_k+1"]) > 1e2 * max(errors["at_arrival"], 1e-9)
+        checked += 1
+    assert checked > 0 or dev["timing"]["on_time_fraction"] < 0.9
     late = offline("duration=5", "actuation.delay_periods=1")
     tail = ctl["metrics"]["tail_s"]
     if stopped.any() or dev["timing"]["on_time_fraction"] < 0.9:  # the machine fell behind
@@ -261,6 +353,39 @@ def test_controller_killed_the_device_applies_zero_torque_within_5_periods(tmp_p
     assert np.array_equal(stale, log["mode"] == 4)
     assert np.all(log["tau_applied"][stale] == 0.0)
     assert s["counts"]["stale_periods"] == int(stale.sum())
+
+
+def test_a_device_paused_past_its_ticks_catches_up_without_sending_their_statuses(tmp_path):
+    """The device stopped (SIGSTOP) for 0.3 s, 300 periods: on resuming, the ticks more than a
+    period late send no status (counted), every tick is still integrated and logged, the arm
+    is stopped on the stale command, and the device's schedule is the wall clock again (a
+    status for a time past the pause comes)."""
+    link = Link(8)
+    dev_out, ctl_out = tmp_path / "device", tmp_path / "control"
+    # (the controller waits 5 s for a status: a loaded machine slows the device's catching up)
+    sets = ("duration=2.5", "device.status_timeout_periods=5000")
+    device = start("device", dev_out, link, *sets)
+    control = start("control", ctl_out, link, *sets)
+    try:
+        t_pause = wait_for_status(link, 0.5)
+        os.kill(device.pid, signal.SIGSTOP)
+        time.sleep(0.3)
+        os.kill(device.pid, signal.SIGCONT)
+        assert wait_for_status(link, t_pause + 0.5) > t_pause + 0.3
+        code, err = finish(control)
+        assert code == 0, err
+        assert finish(device)[0] == 0
+    finally:
+        stop_all(device, control)
+    dev, ctl = summary(dev_out), summary(ctl_out)
+    assert dev["status"] == ctl["status"] == "completed"
+    skipped = dev["counts"]["statuses_skipped_late"]
+    assert 100 <= skipped <= 2500
+    assert ctl["counts"]["statuses_lost"] >= skipped  # (never sent: the controller saw gaps)
+    log = dict(np.load(dev_out / "log.npz"))
+    assert np.allclose(np.diff(log["t"]), T, rtol=0, atol=1e-9) and log["t"][-1] == 2.5
+    assert dev["stale_events"] and np.all(log["tau_applied"][log["mode"] == 4] == 0.0)
+    assert dev["timing"]["tick_lateness_us"]["max"] >= 0.2e6  # (the pause)
 
 
 def test_device_killed_the_controller_stops_lost_device_with_its_log(tmp_path):
@@ -457,3 +582,118 @@ def test_bad_input_is_one_line_and_writes_nothing(tmp_path, args, needles):
     assert result.returncode == 2
     assert_one_line_error(result.stderr, *needles)
     assert not out.exists()
+
+
+class FakeClock:
+    """A clock that only sleeps move, each sleep waking ``overshoot`` late."""
+
+    def __init__(self, overshoot: float = 0.0) -> None:
+        self.now, self.overshoot, self.sleeps = 100.0, overshoot, []
+
+    def __call__(self) -> float:
+        self.now += 1e-7  # (reading the clock takes a little time: a spin ends)
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        assert seconds > 0
+        self.sleeps.append((self.now, seconds))
+        self.now += seconds + self.overshoot
+
+
+@pytest.mark.parametrize("overshoot", [0.0, 80e-6, 3e-3])
+def test_the_pacer_sleeps_to_just_before_a_deadline_then_spins(overshoot):
+    clock = FakeClock(overshoot)
+    pacer = Pacer(clock, clock.sleep, spin_s=200e-6, poll_s=50e-6)
+    deadline = clock.now + 1e-3
+    assert pacer.wait_until(deadline) is False
+    assert clock.now >= deadline
+    # one sleep, ending SPIN_S before the deadline; the rest spun (or, woken past it, none)
+    assert len(clock.sleeps) == 1
+    start, nap = clock.sleeps[0]
+    assert start + nap == pytest.approx(deadline - 200e-6, abs=1e-6)
+    if overshoot < 200e-6:
+        assert clock.now - deadline < 1e-6  # spun to the deadline, not slept past it
+    # a deadline already past: no sleep
+    clock.sleeps.clear()
+    assert pacer.wait_until(clock.now - 1e-3) is False and not clock.sleeps
+
+
+def test_the_pacer_polls_while_it_waits_and_stops_when_the_poll_says_so():
+    clock = FakeClock()
+    pacer = Pacer(clock, clock.sleep, spin_s=200e-6, poll_s=50e-6)
+    calls: list[float] = []
+
+    def poll() -> bool:
+        calls.append(clock.now)
+        return clock.now >= start + 420e-6  # (the period's command came)
+
+    start = clock.now
+    assert pacer.wait_until(start + 1e-3, poll) is True
+    assert start + 420e-6 <= clock.now < start + 480e-6  # within a poll interval of it
+    assert all(nap <= 50e-6 + 1e-12 for _, nap in clock.sleeps)
+    assert np.diff(calls).max() <= 50e-6 + 1e-6
+    # no command: the poll runs to the deadline, spinning its last SPIN_S
+    calls.clear()
+    start = clock.now
+
+    def never() -> bool:
+        calls.append(clock.now)
+        return False
+
+    assert pacer.wait_until(start + 1e-3, never) is False
+    assert clock.now >= start + 1e-3 and calls[-1] > start + 1e-3 - 200e-6
+
+
+def test_a_command_applies_at_its_arrival_within_the_period_being_integrated():
+    clock0, t_k, t_next = 50.0, 0.004, 0.005
+    # on time: the device time of its arrival
+    assert application_time(clock0 + 0.0043, clock0, t_k, t_next) == pytest.approx(0.0043)
+    # the arm already integrated past its arrival (the device was busy): from the arm's time
+    assert application_time(clock0 + 0.0041, clock0, 0.0042, t_next) == 0.0042
+    # arrived past the tick being integrated to (the device behind the wall clock): the tick
+    assert application_time(clock0 + 0.0071, clock0, t_k, t_next) == t_next
+    assert application_time(clock0 + 0.0071, clock0, t_next, t_next) == t_next
+
+
+def test_the_docs_render_a_realtime_bench_report(tmp_path):
+    """`satfault bench --realtime --out docs/bench/NAME.json` becomes the performance page's
+    table (docs/_ext/bench_doc.py), a row the bench could not finish saying so."""
+    import importlib.util
+    import types
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "bench_doc.py"
+    spec = importlib.util.spec_from_file_location("bench_doc", path)
+    assert spec is not None and spec.loader is not None
+    bench_doc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_doc)
+    dist = {"count": 100, "p50": 180.4, "p99": 263.2, "max": 400.0}
+    row = {
+        "backend": "compiled",
+        "status": ["completed", "completed"],
+        "device_on_time": 0.9951,
+        "controller_on_time": 0.9912,
+        "latency_us": dist,
+        "compute_us": {**dist, "p50": 61.0, "p99": 97.0},
+        "compute_cpu_us": {**dist, "p99": 88.0},
+        "command_delay_us": {**dist, "p50": 301.0, "p99": 733.0},
+        "round_trip_us": dist,
+        "statuses_lost": 3,
+        "stale_periods": 0,
+        "tracking_ratio": 0.93,
+        "machine_load": {"device": {"before": [0.42, 0.3, 0.2]}},
+    }
+    unfinished = {"backend": "symbolic", "status": "not finished within 420 s"}
+    report = {
+        "realtime": [row, unfinished],
+        "machine": {"date": "D", "cpus": 2, "load_average": [0.42, 0.3, 0.2]},
+        "command": "satfault bench --realtime --out docs/bench/realtime.json",
+    }
+    (tmp_path / "bench").mkdir()
+    (tmp_path / "bench" / "realtime.json").write_text(json.dumps(report))
+    bench_doc._generate(types.SimpleNamespace(srcdir=str(tmp_path)))
+    text = (tmp_path / "_generated" / "bench_realtime.md").read_text()
+    assert "satfault bench --realtime --out docs/bench/realtime.json" in text
+    assert "load average 0.42, 0.30, 0.20" in text
+    cells = "0.995, 0.991 | 180 / 263 | 61 / 97 | 88 | 301 / 733 | 263 | 3, 0 | 0.93 | 0.4"
+    assert f"| compiled | {cells} |" in text
+    assert "| symbolic | not finished within 420 s |" in text
