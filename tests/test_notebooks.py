@@ -96,15 +96,21 @@ def test_committed_notebook_has_cleared_outputs(path):
     assert f'os.environ.get("{QUICK_ENV}") == "1"' in cells[0].source
 
 
-def test_01_hand_built_loop_matches_the_builder(monkeypatch):
+def test_01_composed_loop_runs_alike_on_every_backend(monkeypatch):
     nb = execute(NAMES[0], monkeypatch)
     images = check_ran(nb)
     # The Graphviz pictures of both loops (when `dot` is installed) and the matplotlib figures.
     assert any("image/png" in o.get("data", {}) for o in images)
-    # The notebook asserts the deviation itself; read its printed value too.
-    m = re.search(r"max \|Δq\| = (\S+) rad", stdout(nb))
-    assert m, "no hand-built-vs-builder deviation printed"
+    text = stdout(nb)
+    # The composed wiring is the builder's (the notebook asserts it), and every backend ran.
+    assert "connections among the plant and the law's blocks are the composed ones" in text
+    for backend in ("symbolic", "python", "fused"):
+        assert re.search(rf"^{backend} +: completed", text, re.M), backend
+    # The notebook asserts the backends' agreement itself; read its printed deviation too.
+    m = re.search(r"agree: max \|Δq\| = (\S+) rad", text)
+    assert m, "no backend agreement printed"
     assert float(m.group(1)) < 1e-6
+    assert "law (6): completed" in text
 
 
 def test_02_paper_section4_prints_the_claims_table(monkeypatch):
