@@ -402,3 +402,15 @@ def test_usage_errors_are_one_line(capsys):
     result = satfault("figures", "--from", "a", "--save-runs", "b")
     assert result.returncode == 2
     assert_one_line_error(result.stderr, "not allowed with")
+
+
+def test_figures_set_is_refused_with_from_and_writes_nothing(tmp_path, capsys):
+    # --set changes the runs the figures make; --from reads runs already made.
+    out = tmp_path / "figures"
+    argv = ["figures", "--from", str(tmp_path), "--set", "duration=1", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "satfault: error: --set: not allowed with --from; it changes the runs --from reads\n"
+    )
+    assert not out.exists()

@@ -9,6 +9,7 @@ the pages show are parsed by the command's own parser, and the cheap ones run.
 from __future__ import annotations
 
 import dataclasses as dc
+import html as html_text
 import re
 import shlex
 import shutil
@@ -20,6 +21,7 @@ import matplotlib.image
 import numpy as np
 import pytest
 from conftest import ROOT
+from test_help_examples import HELPS
 
 from satfault_drake import cli
 from satfault_drake.animate import CHROMIUM_FLAGS, find_chromium
@@ -105,6 +107,10 @@ def test_the_docs_build_strictly_and_render_in_a_browser(html, tmp_path):
     for command in cli.make_parser()._subparsers._group_actions[0].choices:  # type: ignore[union-attr]
         assert f"satfault {command}" in dom, command
     assert "--set" in dom and "FIELD=VALUE" in dom
+    shown = html_text.unescape(dom)
+    for name, epilog in HELPS.items():  # every example line of every --help, as printed
+        for line in epilog.splitlines()[1:]:
+            assert line.strip().removesuffix("\\").strip() in shown, (name, line)
     dom, pixels = rendered(notebook, tmp_path)
     assert_drawn(pixels)
     assert "DiagramBuilder" in dom and "highlight-python" in dom  # its code cells

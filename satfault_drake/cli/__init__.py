@@ -84,11 +84,12 @@ def make_parser() -> argparse.ArgumentParser:
             width=88,
         ),
         epilog="examples:\n"
-        "  satfault run fig3_proposed_sat_fault --out runs/fig3\n"
+        "  satfault run fig3_proposed_sat_fault --out runs/fig3 --set duration=0.5\n"
+        "  satfault run fig3_proposed_sat_fault --out runs/fig3_again --set duration=0.5\n"
         "  satfault plot runs/fig3\n"
         "  satfault compare runs/fig3 runs/fig3_again --atol 1e-9\n"
-        "  satfault figures --out runs/figures\n"
-        "  satfault diagram diagrams/ideal.yaml --out diagrams/ideal.svg --force",
+        "  satfault figures --out runs/figures --set duration=0.5\n"
+        "  satfault diagram ideal --out runs/ideal.svg",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     from satfault_drake import __version__

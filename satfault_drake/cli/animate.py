@@ -20,8 +20,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "a self-contained HTML page (Meshcat's StaticHtml) that opens offline in a browser and "
         "plays the run in real time.",
         "examples:\n"
+        "  satfault run fig3_proposed_sat_fault --out runs/fig3 --set duration=1\n"
         "  satfault animate runs/fig3                  (writes runs/fig3/animation.html)\n"
-        "  satfault animate runs/fig3 --out /tmp/fig3.html --force",
+        "  satfault animate runs/fig3 --out fig3.html --force",
     )
     animate.add_argument("log_dir", metavar="LOG_DIR", help=RUN_DIR_HELP)
     one_output(animate, "FILE.html", "the page to write (default: LOG_DIR/animation.html)")

@@ -37,11 +37,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "the five "
         "paper scenarios as their files give them (30 s), with the same rows, 5 repeats. "
         "Progress goes to stderr.",
-        "examples:\n  satfault bench\n"
-        "  satfault bench --full --out runs/bench_full.json\n"
-        "  satfault bench fig3_proposed_sat_fault --repeats 5 --out runs/b.json\n"
-        "  satfault bench fig3_proposed_sat_fault --set backend=compiled --out runs/b.json\n"
-        "  satfault bench ideal --set simulator.accuracy=1e-5 --out runs/b.json",
+        "examples:\n  satfault bench --repeats 1 --set duration=0.2 --no-scipy\n"
+        "  satfault bench --full --repeats 1 --set duration=0.2 --no-scipy \\\n"
+        "      --out runs/bench_full.json\n"
+        "  satfault bench fig3_proposed_sat_fault --repeats 2 --set duration=0.5 \\\n"
+        "      --out runs/b.json\n"
+        "  satfault bench fig3_proposed_sat_fault --set backend=compiled --set duration=0.5 \\\n"
+        "      --no-scipy --out runs/b.json --force\n"
+        "  satfault bench ideal --set simulator.accuracy=1e-5 --set duration=0.5 \\\n"
+        "      --out runs/b.json --force",
     )
     bench.add_argument(
         "scenarios",

@@ -45,6 +45,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "equal only to the same value at the same place. Exit status: 0 equal within "
         "tolerance, 1 different, 2 bad input (missing log, different signals or time grids).",
         "examples:\n"
+        "  satfault run ideal --out runs/a --set duration=1\n"
+        "  satfault run ideal --out runs/b --set duration=1\n"
         "  satfault compare runs/a runs/b\n"
         "  satfault compare runs/a/log.npz runs/b/log.npz --atol 1e-9 --atol-signal V=1e-3\n"
         "  satfault compare runs/a runs/b --atol 1e-6 --rtol 1e-9 --atol-signal tau_cmd=1e-4",

@@ -34,9 +34,13 @@ def add_role(sub: argparse._SubParsersAction, role: str, what: str) -> None:
         "publishes the commands. Start both with the same scenario and --lcm URL. Exit "
         "status: 0 completed, 2 bad input, 3 stopped (lost, interrupted).",
         "examples:\n"
-        "  satfault device fig3_proposed_sat_fault_1khz --out runs/dev --set duration=5 &\n"
-        "  satfault control fig3_proposed_sat_fault_1khz --out runs/ctl --set duration=5\n"
-        "  satfault device SCENARIO --lockstep --lcm 'udpm://239.255.76.67:7667?ttl=0'",
+        "  satfault device fig3_proposed_sat_fault_1khz --out runs/dev --set duration=1 &\n"
+        "  satfault control fig3_proposed_sat_fault_1khz --out runs/ctl --set duration=1 \\\n"
+        "      --set backend=fused\n"
+        "  satfault device fig3_proposed_sat_fault_1khz --lockstep --out runs/dev_ls \\\n"
+        "      --set duration=1 --lcm 'udpm://239.255.76.67:7668?ttl=0' &\n"
+        "  satfault control fig3_proposed_sat_fault_1khz --lockstep --out runs/ctl_ls \\\n"
+        "      --set duration=1 --set backend=fused --lcm 'udpm://239.255.76.67:7668?ttl=0'",
     )
     two.add_argument("scenario", help="a scenario file or a bundled scenario's name")
     two.add_argument(

@@ -21,7 +21,7 @@ from satfault_drake.cli.common import (
     warn_if_stopped,
     write_outputs,
 )
-from satfault_drake.files import check_output_folder, one_line
+from satfault_drake.files import check_output_folder, one_line, parse_set
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -91,7 +91,8 @@ def _touch_figures(args: argparse.Namespace) -> int:
             from satfault_drake.simulate import run_simulation, write_run
 
             scenario = load_scenario(
-                paper_scenarios_dir(TOUCH_FIGURE_RUNS.values()) / f"{run_name}.yaml"
+                paper_scenarios_dir(TOUCH_FIGURE_RUNS.values()) / f"{run_name}.yaml",
+                overrides=parse_set(args.set),
             )
             save = Path(args.save_runs) / run_name if args.save_runs else None
             if save is not None:
@@ -134,7 +135,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--from it runs the three 30 s scenarios first (law (6) takes about 70 s on an idle "
         "2-core machine, the others a few seconds).",
         "examples:\n"
-        "  satfault figures --out figures --save-runs runs/paper\n"
+        "  satfault figures --out figures --save-runs runs/paper --set duration=0.5\n"
         "  satfault figures --from runs/paper --out figures --force",
     )
     figures.add_argument(
@@ -161,6 +162,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--force", action="store_true", help="replace existing figures (and --save-runs folders)"
     )
     figures.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of every scenario it runs (repeatable), e.g. --set duration=2 "
+        "for a quick look",
+    )
+    figures.add_argument(
         "--touch",
         action="store_true",
         help="make the simulated Figs. 6 and 7 of the experiment instead (fig6.png, fig7.png "
@@ -170,6 +179,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
+    if args.from_dir is not None and args.set:
+        raise CliError("--set: not allowed with --from; it changes the runs --from reads")
     if getattr(args, "touch", False):
         return _touch_figures(args)
     out = _figures_folder(args.out)
@@ -194,7 +205,11 @@ def cmd_figures(args: argparse.Namespace) -> int:
         from satfault_drake.simulate import run_simulation, write_run
 
         folder = paper_scenarios_dir(FIGURE_RUNS.values())
-        scenarios = {k: load_scenario(folder / f"{n}.yaml") for k, n in FIGURE_RUNS.items()}
+        overrides = parse_set(args.set)
+        scenarios = {
+            k: load_scenario(folder / f"{n}.yaml", overrides=overrides)
+            for k, n in FIGURE_RUNS.items()
+        }
         save = Path(args.save_runs) if args.save_runs else None
         saves = {}
         if save is not None:

@@ -27,8 +27,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "a run differs, 3 when a run stops early (diverged, failed, interrupted: nothing is "
         "compared, no golden written). --update rewrites the goldens and prints what changed: "
         "a deliberate act, never automatic.",
-        "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update\n"
-        "  satfault golden --backend compiled",
+        "examples:\n  satfault golden ideal\n"
+        "  satfault golden --update ideal\n"
+        "  satfault golden ideal --backend compiled",
     )
     gold.add_argument(
         "names",

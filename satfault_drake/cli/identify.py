@@ -29,10 +29,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "does not explain the data (relative residual above --max-residual, exit status 3); "
         "nothing is written then.",
         "examples:\n"
-        "  satfault run diagrams/touch_identify_excitation.yaml --out runs/touch_id\n"
+        "  satfault run touch_identify_excitation --out runs/touch_id --set duration=5\n"
         "  satfault identify runs/touch_id --out runs/touch_theta.json\n"
-        "  satfault identify device_log.npz --scenario my_arm.yaml --velocity positions "
-        "--out theta.json",
+        "  satfault identify runs/touch_id/log.npz --scenario runs/touch_id/scenario.yaml "
+        "--velocity positions --out theta.json",
     )
     ident.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (or a log.npz file)")
     ident.add_argument("--out", required=True, metavar="FILE.json", help="the JSON result")

@@ -33,10 +33,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "(satfault_drake/init.py). Nothing is written when a check fails (exit status 2).",
         "examples:\n"
         "  satfault init --urdf my_arm.urdf --ee tool0 --out my_arm.yaml\n"
-        "  satfault run my_arm.yaml\n"
-        "  satfault init --urdf package://my_robot_description/urdf/panda.urdf --ee panda_hand \\\n"
-        "      --package-path /opt/ros/share/my_robot_description \\\n"
-        "      --lock panda_finger_joint1=0.02 --lock panda_finger_joint2=0.02 --out panda.yaml",
+        "  satfault run my_arm.yaml --set duration=1\n"
+        "  satfault init --urdf package://my_robot_description/urdf/my_gripper.urdf --ee tool \\\n"
+        "      --package-path share/my_robot_description \\\n"
+        "      --lock finger_joint1=0.02 --lock finger_joint2=0.02 --out my_gripper.yaml",
     )
     init.add_argument("--urdf", required=True, metavar="FILE_OR_PACKAGE_URI", help="the URDF")
     init.add_argument("--ee", required=True, metavar="FRAME", help="the end-effector frame")

@@ -31,7 +31,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "the filter state xi, the fault estimate against the true fault, the parameter "
         "estimate against the true parameters, V and the error norm.",
         "examples:\n"
-        "  satfault plot runs/fig3\n"
+        "  satfault run fig3_proposed_sat_fault --out runs/fig3 --set duration=1\n"
+        "  satfault plot runs/fig3                    (writes runs/fig3/quick_look.png)\n"
         "  satfault plot runs/fig3 --out fig3_look.pdf --force",
     )
     plot.add_argument("log_dir", metavar="LOG_DIR", help=RUN_DIR_HELP)

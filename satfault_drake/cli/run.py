@@ -33,8 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "resolved DIR/scenario.yaml (which reruns it exactly). Exit status: 0 completed, "
         "2 bad input, 3 stopped early.",
         "examples:\n"
-        "  satfault run ideal --out runs/ideal --set duration=10\n"
-        '  satfault run fig3_proposed_sat_fault --set "actuator.u_max[1]=10" --quiet',
+        "  satfault run ideal --out runs/ideal --set duration=1\n"
+        '  satfault run fig3_proposed_sat_fault --set "actuator.u_max[1]=10" --set duration=0.5 '
+        "--quiet",
     )
     run.add_argument("scenario", help="a scenario file or a bundled scenario's name")
     run.add_argument(

@@ -21,9 +21,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "it on the same DIR runs only the points not yet done. Exit status: 0 every point "
         "done (whatever its run's status), 2 bad input, 3 interrupted.",
         "examples:\n"
-        "  satfault sweep diagrams/sweep_fault_severity.yaml --out runs/severity\n"
         "  satfault sweep my_sweep.yaml --out runs/mine --workers 2\n"
-        "  satfault sweep my_sweep.yaml --out runs/mine --scheduler tcp://10.0.0.5:8786",
+        "  satfault sweep my_sweep.yaml --out runs/mine       (resumed: nothing left to run)\n"
+        "  satfault sweep my_sweep.yaml --out runs/on_dask --scheduler tcp://127.0.0.1:8786",
     )
     sweep.add_argument("sweep_file", metavar="SWEEP.yaml", help="the sweep YAML file")
     sweep.add_argument(
