@@ -644,7 +644,8 @@ def compiled_regressor(robot: Any) -> tuple[Callable[..., Any], int, int]:
     outputs = [as_expression(e) for e in np.asarray(Y).ravel()]
     source = compiled.c_source(inputs, sym.Variable("t"), levels, outputs, "regressor_y")
     library = compiled.compile_library(source, [("regressor_y", 4 * n, len(outputs))])
-    return compiled.kernel(library, "regressor_y", 4 * n, len(outputs)), 4 * n, len(outputs)
+    y = compiled.kernel(library, "regressor_y", 4 * n, len(outputs), source.constants)
+    return y, 4 * n, len(outputs)
 
 
 def arm_cost_table(

@@ -10,6 +10,7 @@ can run on both).
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import subprocess
@@ -151,9 +152,11 @@ def test_the_loop_is_called_as_an_extension_modules_function_where_pythons_heade
     source = compiled.c_source([x, y, z], t, [], EXPRESSIONS, "kinds")
     library = compiled.compile_library(source, [("kinds", 3, len(EXPRESSIONS))])
     assert library.module is not None
-    fast = compiled.kernel(library, "kinds", 3, len(EXPRESSIONS))
-    assert type(fast).__name__ == "builtin_function_or_method"
-    slow = compiled.kernel(compiled.compile_library(source), "kinds", 3, len(EXPRESSIONS))
+    fast = compiled.kernel(library, "kinds", 3, len(EXPRESSIONS), source.constants)
+    assert isinstance(fast, functools.partial)  # the parameter array bound to the function
+    assert type(fast.func).__name__ == "builtin_function_or_method"
+    plain = compiled.compile_library(source)
+    slow = compiled.kernel(plain, "kinds", 3, len(EXPRESSIONS), source.constants)
     assert type(slow).__name__ == "function"  # the ctypes call behind the arrays' check
     u = np.array([0.3, 0.6, -1.1])
     np.testing.assert_array_equal(
@@ -174,7 +177,7 @@ def test_headers_that_do_not_compile_leave_the_library_to_ctypes(monkeypatch, tm
     source = compiled.c_source([x, y, z], t, [], [x * y - z + 0.375], "broken_headers")
     library = compiled.compile_library(source, [("broken_headers", 3, 1)])
     assert library.module is None
-    call = compiled.kernel(library, "broken_headers", 3, 1)
+    call = compiled.kernel(library, "broken_headers", 3, 1, source.constants)
     np.testing.assert_allclose(_call(call, [0.5, 0.25, 1.0], 0.0, 1), [0.5 * 0.25 - 1.0 + 0.375])
 
 
@@ -277,3 +280,55 @@ def test_the_compiler_is_cc_unless_the_user_names_one(monkeypatch):
         build_diagram(scenario)
     monkeypatch.delenv("CC")
     assert compiled.compiler() is not None  # this machine has one (the suite runs here)
+
+
+def test_points_differing_in_numbers_alone_share_one_compiled_library(monkeypatch, tmp_path):
+    """ū, δ and the gains are the compiled function's parameter array, not constants of its
+    C: a second point of a sweep over them compiles nothing, and runs on its own numbers (its
+    log is the fused backend's of the same point, and not the first point's)."""
+    monkeypatch.setenv("SATFAULT_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(compiled, "_LIBRARIES", {})
+    builds, sources = [], []
+    build, c_source = compiled._build, compiled.c_source
+
+    def counted_build(*args):  # noqa: ANN002, ANN202
+        builds.append(args)
+        return build(*args)
+
+    def spy(*args):  # noqa: ANN002, ANN202
+        sources.append(c_source(*args))
+        return sources[-1]
+
+    monkeypatch.setattr(compiled, "_build", counted_build)
+    monkeypatch.setattr(compiled, "c_source", spy)
+    points = [
+        {},
+        {
+            "actuator.u_max": [18.0, 21.0],
+            "actuator.delta": [0.35, 0.1],
+            "controller.gains.K_s": [6.5, 4.0],
+            "controller.gains.K": 90.0,  # (and K_delta: the gates of (19) and (20) one value)
+            "controller.gains.K_delta": 90.0,
+        },
+    ]
+    logs = {}
+    for k, point in enumerate(points):
+        for backend in ("compiled", "fused"):
+            over = {**point, "backend": backend, "duration": 0.5}
+            scenario = load_scenario(scenario_path("fig3_proposed_sat_fault"), overrides=over)
+            result = run_simulation(scenario, warnings=[])
+            assert result.summary["status"] == "completed"
+            logs[k, backend] = result.log
+        if k == 0:
+            assert len(builds) == 2  # the loop and the readouts, compiled for the first point
+    assert len(builds) == 2  # the second point: none
+    first, second = sources[:3], sources[3:]  # the loop's, the log's and J's functions
+    assert len(second) == 3 and first == second  # the same C...
+    assert any(
+        not np.array_equal(a.constants, b.constants) for a, b in zip(first, second, strict=True)
+    )  # ...and other numbers
+    for k in range(len(points)):
+        for signal in ("q", "v", "tau_cmd", "tau_applied", "theta_hat", "delta_hat"):
+            np.testing.assert_allclose(logs[k, "compiled"][signal], logs[k, "fused"][signal],
+                                       rtol=0, atol=1e-9, err_msg=signal)  # fmt: skip
+    assert np.abs(logs[0, "compiled"]["tau_applied"] - logs[1, "compiled"]["tau_applied"]).max() > 1

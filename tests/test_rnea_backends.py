@@ -162,7 +162,7 @@ def test_a_compiled_library_is_cached_on_disk_and_built_again_when_corrupt(monke
     assert builds == [] and again is not first
     assert Path(again.cdll._name).parent == compiled.kernel_cache_dir()  # loaded from there
     y_out = np.zeros(1)
-    compiled.kernel(again, "cached", 2, 1)(np.array([2.0, 3.0]), 0.0, y_out)
+    compiled.kernel(again, "cached", 2, 1, source.constants)(np.array([2.0, 3.0]), 0.0, y_out)
     assert y_out[0] == 6.8125
     # A truncated entry does not load: it is compiled and written again, whole. (A new file
     # in its place, as a crash while writing leaves it: the loaded one stays mapped.)
@@ -175,7 +175,7 @@ def test_a_compiled_library_is_cached_on_disk_and_built_again_when_corrupt(monke
     assert len(builds) == 1
     digest = library.with_suffix(".sha256").read_text().split()[0]
     assert hashlib.sha256(library.read_bytes()).hexdigest() == digest
-    compiled.kernel(rebuilt, "cached", 2, 1)(np.array([1.0, 0.5]), 0.0, y_out)
+    compiled.kernel(rebuilt, "cached", 2, 1, source.constants)(np.array([1.0, 0.5]), 0.0, y_out)
     assert y_out[0] == 1.3125
 
 

@@ -30,17 +30,23 @@ What changes against the interpreted expressions:
   and the library are written to a private temporary folder that is removed once the library
   is loaded; the library is kept in memory for the process and in the cache folder of the
   regressors (``$SATFAULT_CACHE_DIR``, else ``~/.cache/satfault_drake``, under ``kernels/``),
-  by the hash of its source, the compiler and its flags (the arm's URDF, its regressor and the
-  gains are all constants in the source: another URDF or other gains, another compile), with
-  the SHA-256 of its bytes beside it: an entry that does not match (truncated, corrupt) is
-  compiled again. The loop is compiled optimized (CFLAGS), the readouts, evaluated once per
-  logged sample, unoptimized (READOUT_CFLAGS): the same IEEE operations either way.
+  by the hash of its source, the compiler and its flags, with the SHA-256 of its bytes beside
+  it. The source is the form of the expressions alone: their numbers (the gains, ū, δ, the
+  arm's inertias and lengths) are a parameter array the function reads (``c``,
+  :attr:`CSource.constants`), so that the points of a sweep over numbers share one library,
+  and compile it once; a power's exponent and the 0, 1 and -1 of the arithmetic's form stay
+  in the C (a build where a number is one of them, or two values coincide so that a shared
+  value is written once, has C of its own). An entry that does not match (truncated,
+  corrupt) is compiled again. The loop is compiled optimized (CFLAGS), the readouts,
+  evaluated once per logged sample, unoptimized (READOUT_CFLAGS): the same IEEE operations
+  either way.
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses as dc
+import functools
 import hashlib
 import importlib.util
 import os
@@ -68,7 +74,7 @@ CFLAGS = ("-O2", "-fno-math-errno", "-fPIC", "-shared")  # no -ffast-math: IEEE 
 # signals takes the most of a build.
 READOUT_CFLAGS = ("-O0", "-fno-math-errno", "-fPIC", "-shared")
 # Bump when the generated C or its build changes: the libraries cached on disk are then not used.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 
 _UNARY = {
     K.Abs: "fabs",
@@ -130,14 +136,49 @@ def compiler() -> str | None:
     return None
 
 
+class CSource(str):
+    """The C of :func:`c_source` functions, with the values one build's function reads from
+    its parameter array ``c`` (``constants``, in the order of their slots)."""
+
+    constants: np.ndarray
+
+    def __new__(cls, text: str, constants: Sequence[float] = ()) -> CSource:
+        """Args:
+        text: the C.
+        constants: the values of the slots ``c[0]``, ``c[1]``... the text reads.
+
+        Returns:
+            The source.
+        """
+        source = super().__new__(cls, text)
+        source.constants = np.array(constants, dtype=float)
+        return source
+
+
+# The numbers written into the C as they are (every other number is a slot of the parameter
+# array): the ones the arithmetic's form gives (a sum's 0, a product's 1, a negation's -1),
+# and the non-finite ones.
+_LITERAL = (0.0, 1.0, -1.0)
+
+
 class _Writer:
     """C statements for expressions, one local per shared value (identical subexpressions
-    are written once)."""
+    are written once); each number a slot of the parameter array ``c`` (``constants``), but
+    the ones of :data:`_LITERAL` and a power's exponent."""
 
     def __init__(self, names: dict[int, str]) -> None:
         self.names = dict(names)  # variable id -> its C name
         self.lines: list[str] = []
         self._seen: dict[str, str] = {}  # an expression's text -> its local
+        self.constants: list[float] = []  # the value of each slot c[k]
+
+    def number(self, x: float) -> str:
+        """The number ``x`` as C: a new slot of ``c`` holding it, or (:data:`_LITERAL`) the
+        literal."""
+        if x in _LITERAL or not np.isfinite(x):
+            return _number(x)
+        self.constants.append(float(x))
+        return f"c[{len(self.constants) - 1}]"
 
     def local(self, e: sym.Expression) -> str:
         """``e`` as a C local (written once for identical expressions); its name."""
@@ -151,7 +192,7 @@ class _Writer:
     def expr(self, e: sym.Expression) -> str:
         kind = e.get_kind()
         if kind == K.Constant:
-            return _number(e.Evaluate())
+            return self.number(e.Evaluate())
         if kind == K.Var:
             return self.names[next(iter(e.GetVariables())).get_id()]
         _, args = e.Unapply()
@@ -160,8 +201,11 @@ class _Writer:
             return "(" + op.join(self.arg(a) for a in args) + ")"
         if kind == K.Div:
             return f"({self.arg(args[0])} / {self.arg(args[1])})"
-        if kind == K.Pow:
-            return f"pow({self.arg(args[0])}, {self.arg(args[1])})"
+        if kind == K.Pow:  # (an exponent that is a number stays one: pow(x, 2.0) is x * x)
+            exponent = args[1]
+            if exponent.get_kind() == K.Constant:
+                return f"pow({self.arg(args[0])}, {_number(exponent.Evaluate())})"
+            return f"pow({self.arg(args[0])}, {self.arg(exponent)})"
         if kind == K.Atan2:
             return f"atan2({self.arg(args[0])}, {self.arg(args[1])})"
         if kind in _UNARY:
@@ -186,7 +230,7 @@ class _Writer:
             if a.get_kind() in (K.Var, K.Constant):
                 return self.expr(a)
             return self.local(a)
-        return _number(float(a))  # type: ignore[arg-type]
+        return self.number(float(a))  # type: ignore[arg-type]
 
     def formula(self, f: sym.Formula) -> str:
         kind = f.get_kind()
@@ -219,12 +263,27 @@ def c_source(
     levels: Sequence[Sequence[tuple[sym.Variable, sym.Expression]]],
     outputs: Sequence[sym.Expression],
     name: str = "loop",
-) -> str:
-    """The C function ``void NAME(const double *u, double t, double *y)`` (``name``, default
-    ``loop``): ``y`` the ``outputs`` from the ``inputs`` ``u`` and the time ``t``, the shared
-    values of ``levels`` (each level reads only the levels before it) computed first, each
-    once; and ``NAME_batch``, it at each of ``k`` samples (rows of ``m`` inputs, of ``p``
-    outputs). Sources of different names compile into one library (:func:`compile_library`)."""
+) -> CSource:
+    """The C function ``void NAME(const double *u, double t, double *y, const double *c)``
+    (``name``, default ``loop``): ``y`` the ``outputs`` from the ``inputs`` ``u`` and the time
+    ``t``, the shared values of ``levels`` (each level reads only the levels before it)
+    computed first, each once; and ``NAME_batch``, it at each of ``k`` samples (rows of ``m``
+    inputs, of ``p`` outputs). The numbers of the expressions (gains, bounds, the arm's
+    inertias...) are read from the parameter array ``c``, the source's ``constants``: the C
+    is that of the expressions' form, so a build whose numbers alone differ has the same C,
+    and the same compiled library (:func:`compile_library`). Sources of different names
+    compile into one library.
+
+    Args:
+        inputs: the variables of ``u``, in order.
+        time: the time's variable.
+        levels: the shared values, (variable, expression), level by level.
+        outputs: the expressions of ``y``.
+        name: the function's name.
+
+    Returns:
+        The C, with the values of ``c``.
+    """
     names = {v.get_id(): f"u[{k}]" for k, v in enumerate(inputs)}
     names[time.get_id()] = "t"
     writer = _Writer(names)
@@ -233,21 +292,24 @@ def c_source(
             writer.names[v.get_id()] = writer.local(e) if _compound(e) else writer.expr(e)
     results = [writer.expr(e) if not _compound(e) else writer.local(e) for e in outputs]
     body = writer.lines + [f"  y[{k}] = {r};" for k, r in enumerate(results)]
-    return "\n".join(
+    text = "\n".join(
         [
             f"/* generated by satfault_drake.systems.compiled: {name} */",
             "#include <math.h>",
-            f"void {name}(const double *u, double t, double *y) {{",
+            f"const int {name}_constants_count = {len(writer.constants)};",
+            f"void {name}(const double *u, double t, double *y, const double *restrict c) {{",
             "  (void)t;",
+            "  (void)c;",
             *body,
             "}",
-            f"void {name}_batch(const double *u, const double *t, long k, long m, long p,",
-            "    double *y) {",
-            f"  for (long i = 0; i < k; ++i) {name}(u + i * m, t[i], y + i * p);",
+            f"void {name}_batch(const double *c, const double *u, const double *t, long k,",
+            "    long m, long p, double *y) {",
+            f"  for (long i = 0; i < k; ++i) {name}(u + i * m, t[i], y + i * p, c);",
             "}",
             "",
         ]
     )
+    return CSource(text, writer.constants)
 
 
 def _compound(e: sym.Expression) -> bool:
@@ -256,24 +318,40 @@ def _compound(e: sym.Expression) -> bool:
 
 def compile_kernel(source: str, name: str, inputs: int, outputs: int) -> Callable:
     """The function ``name`` of the C ``source`` (:func:`c_source`), of ``inputs`` inputs
-    and ``outputs`` outputs, compiled and loaded (:func:`kernel`)."""
-    return kernel(compile_library(source, [(name, inputs, outputs)]), name, inputs, outputs)
+    and ``outputs`` outputs, compiled and loaded (:func:`kernel`), reading the source's
+    constants."""
+    library = compile_library(source, [(name, inputs, outputs)])
+    return kernel(library, name, inputs, outputs, getattr(source, "constants", None))
 
 
-def kernel(library: Library, name: str, inputs: int, outputs: int) -> Callable:
+def kernel(
+    library: Library,
+    name: str,
+    inputs: int,
+    outputs: int,
+    constants: Sequence[float] | np.ndarray | None = None,
+) -> Callable:
     """The function ``name`` of a library of :func:`c_source` functions, called as
     ``f(u, t, y)`` with ``u`` and ``y`` float64 arrays of ``inputs`` and ``outputs`` values
-    (``y`` written): the extension module's entry point when the library has one, else the
-    ctypes function behind a check of the arrays."""
+    (``y`` written), reading ``constants`` (its source's, :attr:`CSource.constants`) as its
+    parameter array: the extension module's entry point when the library has one, else the
+    ctypes function behind a check of the arrays. Either refuses ``constants`` of another
+    length than the function reads (ValueError)."""
+    c = np.array(() if constants is None else constants, dtype=float)  # (a copy of its own)
     if library.module is not None and hasattr(library.module, name):
-        return getattr(library.module, name)
+        return functools.partial(getattr(library.module, name), c)
+    expected = constants_count(library, name)
+    if c.size != expected:
+        raise ValueError(
+            f"{name}: c must be the constants of its source, float64 ({expected}, not {c.size})"
+        )
     function = getattr(library.cdll, name)
-    function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p]
+    function.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
     function.restype = None
     # Buffers of its own, their addresses taken once (an array's .ctypes.data costs more than
     # the call); u is copied in, y out.
     u_buffer, y_buffer = np.zeros(inputs), np.zeros(outputs)
-    u_address, y_address = u_buffer.ctypes.data, y_buffer.ctypes.data
+    u_address, y_address, c_address = u_buffer.ctypes.data, y_buffer.ctypes.data, c.ctypes.data
 
     def call(u: np.ndarray, t: float, y: np.ndarray) -> None:
         if u.shape != (inputs,) or y.shape != (outputs,) or y.dtype != np.float64:
@@ -281,18 +359,32 @@ def kernel(library: Library, name: str, inputs: int, outputs: int) -> Callable:
                 f"{name}: u must be {inputs} and y {outputs} float64 values, contiguous"
             )
         u_buffer[:] = u
-        function(u_address, t, y_address)
+        function(u_address, t, y_address, c_address)
         y[:] = y_buffer
 
+    call.constants = c  # type: ignore[attr-defined]  # (kept alive with the function)
     return call
 
 
 def batch(library: Library, name: str) -> Callable:
-    """The function ``name``_batch of a library of :func:`c_source` functions, typed."""
+    """The function ``name``_batch of a library of :func:`c_source` functions, typed: called
+    with the addresses of the parameter array, the inputs (k, m) and the times (k), then k,
+    m, p and the address of the outputs (k, p)."""
     function = getattr(library.cdll, f"{name}_batch")
-    function.argtypes = [ctypes.c_void_p, ctypes.c_void_p, *[ctypes.c_long] * 3, ctypes.c_void_p]
+    function.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_void_p,
+        ctypes.c_void_p,
+        *[ctypes.c_long] * 3,
+        ctypes.c_void_p,
+    ]
     function.restype = None
     return function
+
+
+def constants_count(library: Library, name: str) -> int:
+    """How many values the function ``name`` of the library reads from its parameter array."""
+    return ctypes.c_int.in_dll(library.cdll, f"{name}_constants_count").value
 
 
 def python_include() -> str | None:
@@ -302,40 +394,50 @@ def python_include() -> str | None:
 
 
 def _module_source(module: str, names: Sequence[tuple[str, int, int]]) -> str:
-    """The C of an extension module ``module`` whose functions ``name(u, t, y)`` call the
+    """The C of an extension module ``module`` whose functions ``name(c, u, t, y)`` call the
     :func:`c_source` functions of those names, for each (name, inputs, outputs) of ``names``:
-    ``u`` and ``y`` contiguous float64 buffers of those sizes (numpy arrays, checked), ``t``
-    the time. A call through ctypes converts its arguments through libffi: about 3.5 µs in a
-    simulation's loop; this call, the C included, about 0.5 µs (README, Performance)."""
+    ``c``, ``u`` and ``y`` contiguous float64 buffers (numpy arrays, checked: ``c`` the
+    function's parameter array, ``u`` and ``y`` of those sizes), ``t`` the time. A call
+    through ctypes converts its arguments through libffi: about 3.5 µs in a simulation's
+    loop; this call, the C included, about 0.5 µs (README, Performance)."""
     lines = ["#define PY_SSIZE_T_CLEAN", "#include <Python.h>"]
     for name, m, p in names:
         lines += [
             f"static PyObject *{name}_py(PyObject *self, PyObject *const *a, Py_ssize_t n) {{",
             "  (void)self;",
-            "  Py_buffer u, y;",
-            "  if (n != 3) {",
-            f'    PyErr_SetString(PyExc_TypeError, "{name}(u, t, y): 3 arguments");',
+            "  Py_buffer c, u, y;",
+            "  if (n != 4) {",
+            f'    PyErr_SetString(PyExc_TypeError, "{name}(c, u, t, y): 4 arguments");',
             "    return NULL;",
             "  }",
-            "  double t = PyFloat_AsDouble(a[1]);",
+            "  double t = PyFloat_AsDouble(a[2]);",
             "  if (t == -1.0 && PyErr_Occurred()) return NULL;",
             "  const int in = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT;",
-            "  if (PyObject_GetBuffer(a[0], &u, in) < 0) return NULL;",
-            "  if (PyObject_GetBuffer(a[2], &y, in | PyBUF_WRITABLE) < 0) {",
+            "  if (PyObject_GetBuffer(a[0], &c, in) < 0) return NULL;",
+            "  if (PyObject_GetBuffer(a[1], &u, in) < 0) {",
+            "    PyBuffer_Release(&c);",
+            "    return NULL;",
+            "  }",
+            "  if (PyObject_GetBuffer(a[3], &y, in | PyBUF_WRITABLE) < 0) {",
+            "    PyBuffer_Release(&c);",
             "    PyBuffer_Release(&u);",
             "    return NULL;",
             "  }",
+            f"  const char *bad = (c.len != 8 * (Py_ssize_t){name}_constants_count",
+            "      || c.itemsize != 8 || !c.format || c.format[0] != 'd')",
+            f'    ? "{name}: c must be the constants of its source, float64" : NULL;',
             f"  if (u.len != {8 * m} || y.len != {8 * p} || u.itemsize != 8 || y.itemsize != 8",
-            "      || !u.format || !y.format || u.format[0] != 'd' || y.format[0] != 'd') {",
-            "    PyBuffer_Release(&u);",
-            "    PyBuffer_Release(&y);",
-            "    PyErr_SetString(PyExc_ValueError,",
-            f'      "{name}: u must be {m} and y {p} float64 values, contiguous");',
-            "    return NULL;",
-            "  }",
-            f"  {name}((const double *)u.buf, t, (double *)y.buf);",
+            "      || !u.format || !y.format || u.format[0] != 'd' || y.format[0] != 'd')",
+            f'    bad = "{name}: u must be {m} and y {p} float64 values, contiguous";',
+            "  if (!bad)",
+            f"    {name}((const double *)u.buf, t, (double *)y.buf, (const double *)c.buf);",
+            "  PyBuffer_Release(&c);",
             "  PyBuffer_Release(&u);",
             "  PyBuffer_Release(&y);",
+            "  if (bad) {",
+            "    PyErr_SetString(PyExc_ValueError, bad);",
+            "    return NULL;",
+            "  }",
             "  Py_RETURN_NONE;",
             "}",
         ]

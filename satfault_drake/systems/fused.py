@@ -180,11 +180,15 @@ class CompiledReadout(Readout):
         self._width = sum(size for _, size in signals)
         self._row = np.empty(self._width)
 
-    def attach(self, library: compiled.Library, name: str) -> None:
-        """Takes the readout's functions ``name`` (one sample) and ``name``_batch."""
+    def attach(self, library: compiled.Library, name: str, constants: np.ndarray) -> None:
+        """Takes the readout's functions ``name`` (one sample) and ``name``_batch, reading
+        ``constants`` (their source's)."""
         m = sum(size for _, size in self.inputs)
         self._batch = compiled.batch(library, name)
-        self._one = compiled.kernel(library, name, m, self._width)
+        self._one = compiled.kernel(library, name, m, self._width, constants)
+        self._constants = np.array(constants, dtype=float)
+        if self._constants.size != compiled.constants_count(library, name):
+            raise ValueError(f"{name}: constants of another source")
 
     def at(self, t: float, inputs: np.ndarray) -> dict[str, np.ndarray]:
         self._one(np.ascontiguousarray(inputs, dtype=float), t, self._row)
@@ -195,7 +199,8 @@ class CompiledReadout(Readout):
         u = np.ascontiguousarray(inputs, dtype=float)
         rows = np.empty((t.size, self._width))
         m = u.shape[1] if u.ndim == 2 else 0
-        self._batch(u.ctypes.data, t.ctypes.data, t.size, m, self._width, rows.ctypes.data)
+        c = self._constants.ctypes.data
+        self._batch(c, u.ctypes.data, t.ctypes.data, t.size, m, self._width, rows.ctypes.data)
         return self._split(rows, axis=1)
 
 
@@ -491,10 +496,11 @@ class _Fusion:
             levels, finals = self._plan(values, first)
             unit = self.units["readouts"]
             name = f"readout{len(unit.sources) + 1}"
-            unit.sources.append(compiled.c_source(first, self.t, levels, finals, name))
+            code = compiled.c_source(first, self.t, levels, finals, name)
+            unit.sources.append(code)
             readout = CompiledReadout(signals, layout)
             unit.entry_points.append((name, len(first), sum(size for _, size in signals)))
-            unit.attach.append(lambda lib: readout.attach(lib, name))
+            unit.attach.append(lambda lib: readout.attach(lib, name, code.constants))
             return readout
         builder = DiagramBuilder()
         entry = builder.AddSystem(PassThrough(len(first)))
@@ -600,7 +606,8 @@ class _Fusion:
     ) -> OutputPort:
         """The planned values as one compiled function in one system (systems/compiled.py)."""
         unit = self.units["loop"]
-        unit.sources.append(compiled.c_source(carried, self.t, levels, finals, name))
+        code = compiled.c_source(carried, self.t, levels, finals, name)
+        unit.sources.append(code)
         unit.entry_points.append((name, len(carried), len(finals)))
         timed = any(
             v.get_id() == self.t.get_id()
@@ -609,7 +616,9 @@ class _Fusion:
         )
         system = compiled.CompiledSystem(f"{NAME}_{name}", None, len(carried), len(finals), timed)
         unit.attach.append(
-            lambda lib: system.set_kernel(compiled.kernel(lib, name, len(carried), len(finals)))
+            lambda lib: system.set_kernel(
+                compiled.kernel(lib, name, len(carried), len(finals), code.constants)
+            )
         )
         builder.AddSystem(system)
         builder.Connect(source, system.get_input_port())
