@@ -5,9 +5,10 @@
 # Task: the flange's position, p = 3 < n = 7 (a 4-dimensional null space the law damps
 # through K_s but does not steer), J⁺ = Jᵀ(JJᵀ)⁻¹, the exact q̈r. Regressor: Newton–Euler,
 # 29 base parameters, staged per link for the C++ backends.
-# Backend python: the arm's composed C++ blocks (symbolic) evaluate its expressions node by
-# node, and cost about twice the Python blocks' numpy per evaluation; --set
-# backend=compiled (or fastest) runs the 30 s in seconds.
+# Backend symbolic, the default: the composed diagram, every block its own C++ system, which
+# evaluates its expressions node by node (slower per evaluation than the Python blocks'
+# numpy: docs/performance.md); --set backend=compiled (or fastest, or a sweep's set:) runs
+# the 30 s in seconds, the same expressions compiled.
 # ū: the datasheet's 320/176/110/40 N·m lowered so that the start saturates on joints 4
 # and 6 (35 and 2 N·m in the first 0.3 s) while gravity along the path stays within
 # (1 − δ)ū (joint 2 needs up to 67 N·m of its 0.8 · 85, joint 4 up to 25 of 0.7 · 35).
@@ -23,7 +24,7 @@ robot:
   regressor: from_urdf
   base_link: iiwa_link_0
   actuate: all_joints
-backend: python
+backend: symbolic
 trajectory:
   center: [0.6848, 0.0964, 0.4924]
   rate: [0.0, 0.0, 0.0]

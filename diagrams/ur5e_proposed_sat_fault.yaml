@@ -5,9 +5,10 @@
 # Task: the tool flange's position, p = 3 < n = 6, q̇r = J⁺(Ẋ^d − λe), J⁺ = Jᵀ(JJᵀ)⁻¹, the
 # exact q̈r. The regressor is the Newton–Euler one (30 base parameters, rnea_regressor.py),
 # staged per link for the C++ backends (rnea_symbolic.py).
-# Backend python: the arm's composed C++ blocks (symbolic) evaluate its expressions node by
-# node, and cost about twice the Python blocks' numpy per evaluation; --set
-# backend=compiled (or fastest) runs the 30 s in seconds.
+# Backend symbolic, the default: the composed diagram, every block its own C++ system, which
+# evaluates its expressions node by node (slower per evaluation than the Python blocks'
+# numpy: docs/performance.md); --set backend=compiled (or fastest, or a sweep's set:) runs
+# the 30 s in seconds, the same expressions compiled.
 # ū: the datasheet's 150/28 N·m lowered so that the start saturates on joints 1, 3 and 4
 # (|τ_applied| reaches 10, 35 and 4 N·m in the first 0.3 s) while gravity along the path
 # stays within (1 − δ)ū (joint 2 needs up to 46 N·m, joint 3 up to 23).
@@ -27,7 +28,7 @@ robot:
   regressor: from_urdf
   base_link: base_link
   actuate: all_joints
-backend: python
+backend: symbolic
 trajectory:
   center: [0.6132, 0.2138, 0.4743]
   rate: [0.0, 0.0, 0.0]

@@ -419,7 +419,7 @@ def build_scenario(request: InitRequest) -> tuple[str, Scenario, Plan]:
     n = robot.n
     u_max, missing = _effort_limits(robot)
     scenario = Scenario(robot=config)
-    scenario.backend = "python"
+    scenario.backend = "symbolic"
     scenario.controller.law = request.law
     scenario.actuator.u_max = [float(u) for u in u_max]
     scenario.actuator.delta = [DELTA] * n
@@ -675,11 +675,10 @@ def scenario_text(
         ),
         (
             "backend",
-            "python",
-            "python: each block a Python system, built at once for any arm (a Newton-Euler "
-            "regressor of more than 3 joints runs on no other); symbolic, fused or compiled "
-            "run an arm of up to 3 joints faster once built, a build that grows with the "
-            "regressor.",
+            "symbolic",
+            "symbolic: each block its own C++ system; python: each block a Python system; "
+            "compiled (or fastest): the blocks fused into one compiled function, the fastest "
+            "run, built once per arm and law by the machine's C compiler.",
         ),
         ("duration", DURATION, "Simulated time [s], a little more than one period of the path."),
         (

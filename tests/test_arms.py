@@ -422,3 +422,19 @@ def test_the_newton_euler_kinematics_are_the_plants_with_a_turned_and_tilted_bas
             tau = plant.CalcInverseDynamics(context, a, forces)
             got = reg(q, v, v, a) @ reg.theta_true
             assert np.abs(got - tau).max() <= 1e-9 * np.abs(tau).max()
+
+
+@pytest.mark.parametrize("name", ["ur5e_proposed_sat_fault", "iiwa14_proposed_sat_fault"])
+def test_the_arms_run_on_the_composed_cpp_blocks_and_compiled_is_one_choice_away(name):
+    """The default is the composed diagram (symbolic), every block its own system; --set and a
+    sweep's set: choose the compiled backend."""
+    from satfault_drake.sweep.config import load_sweep
+
+    assert load_scenario(f"diagrams/{name}.yaml").backend == "symbolic"
+    over = load_scenario(f"diagrams/{name}.yaml", overrides={"backend": "compiled"})
+    assert over.backend == "compiled"
+    sweep = load_sweep(
+        data=f"name: s\nscenarios: [{name}.yaml]\nset: [backend=compiled, duration=1]\n"
+        "axes: [{field: actuator.fault_onset, values: [0.5]}]\n"
+    )
+    assert [s.backend for s in sweep.scenarios] == ["compiled"]

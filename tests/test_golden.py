@@ -36,10 +36,10 @@ DEFAULT_BACKEND_S = 5.0
 DEFAULT_BACKEND_PREFIX_S: dict[str, float | None] = {
     "touch_law2_hardware": 1.0,
     "touch_proposed_hardware": 1.0,
-    # the 6- and 7-joint arms: none. Their scenario's backend, python, takes minutes over the
-    # stiff start on a loaded machine (the integrator's smallest steps, under the saturation's
-    # torques); the python blocks give the other backends' log over its first 0.02 s in
-    # tests/test_rnea_backends.py.
+    # the 6- and 7-joint arms: none. Their scenario's backend, symbolic, takes minutes over
+    # the stiff start on a loaded machine (the integrator's smallest steps, under the
+    # saturation's torques); the python blocks give the other backends' log over its first
+    # 0.02 s in tests/test_rnea_backends.py.
     "ur5e_proposed_sat_fault": None,
     "iiwa14_proposed_sat_fault": None,
 }
