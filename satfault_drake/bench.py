@@ -700,3 +700,192 @@ def format_arm_cost_table(rows: list[dict[str, Any]]) -> str:
             f"{r['cold_build_s']:.3f} | {diagram} | {r['us_per_Y']:.1f} | {run} |"
         )
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# A Monte Carlo study of the 7-joint arm (satfault bench --arms --monte-carlo N): N random
+# points of its proposed run, measured on the compiled backend with 2 worker processes, and
+# the 1,000-point study projected from them.
+
+MONTE_CARLO_SCENARIO = "iiwa14_proposed_sat_fault"
+MONTE_CARLO_POINTS = 1000  # the study the measured points are projected to
+MONTE_CARLO_DURATION_S = 10.0  # simulated, each point
+MONTE_CARLO_WORKERS = 2
+# The study's targets [s] (must, aim): 30 and 10 minutes.
+MONTE_CARLO_TARGETS_S = (1800.0, 600.0)
+# The uncertain numbers of a point: ū and the arm's masses scaled, δ and the fault's onset
+# drawn, uniformly within these bounds.
+MONTE_CARLO_RANGES = {
+    "u_max_scale": (0.8, 1.2),  # each joint's ū, times the scenario's
+    "delta": (0.0, 0.4),  # each joint's
+    "mass_scale": (0.8, 1.2),  # robot.mass_scale: the plant's masses, not the model's
+    "fault_onset": (0.5, 5.0),  # [s]
+}
+
+
+def monte_carlo_points(
+    u_max: list[float], count: int, seed: int = 0, duration: float = MONTE_CARLO_DURATION_S
+) -> list[dict[str, Any]]:
+    """``count`` random points (``--set`` overrides) of the study: each joint's ū times a
+    factor, each joint's δ, robot.mass_scale and the fault's onset drawn uniformly within
+    :data:`MONTE_CARLO_RANGES`, ``duration`` simulated.
+
+    Args:
+        u_max: the scenario's ū, per joint.
+        count: how many points.
+        seed: the random generator's seed (the same points for the same seed).
+        duration: the simulated time of each point [s].
+
+    Returns:
+        The points, each a dict of dotted fields and values.
+    """
+    rng = np.random.default_rng(seed)
+    ranges, n = MONTE_CARLO_RANGES, len(u_max)
+    points = []
+    for _ in range(count):
+        scale = rng.uniform(*ranges["u_max_scale"], n)
+        points.append(
+            {
+                "actuator.u_max": [float(u * s) for u, s in zip(u_max, scale, strict=True)],
+                "actuator.delta": [float(d) for d in rng.uniform(*ranges["delta"], n)],
+                "robot.mass_scale": float(rng.uniform(*ranges["mass_scale"])),
+                "actuator.fault_onset": float(rng.uniform(*ranges["fault_onset"])),
+                "duration": duration,
+            }
+        )
+    return points
+
+
+def _monte_carlo_point(job: tuple[str, dict[str, Any]]) -> dict[str, Any]:
+    """One point of the study in a worker process: its scenario loaded, built and run (the
+    pre-run checks included, as a sweep runs it); its status, wall times and evaluations."""
+    from satfault_drake.scenario import load_scenario
+    from satfault_drake.simulate import run_simulation
+
+    path, overrides = job
+    start = time.perf_counter()
+    summary = run_simulation(load_scenario(path, overrides=overrides)).summary
+    return {
+        "status": summary["status"],
+        "point_wall_s": time.perf_counter() - start,
+        "run_wall_s": summary["wall_s"],
+        "derivative_evaluations": summary["stats"]["num_derivative_evaluations"],
+    }
+
+
+def monte_carlo_row(
+    diagrams: Path,
+    *,
+    count: int = 20,
+    workers: int = MONTE_CARLO_WORKERS,
+    backend: str = "compiled",
+    seed: int = 0,
+    duration: float = MONTE_CARLO_DURATION_S,
+    points: int = MONTE_CARLO_POINTS,
+) -> dict[str, Any]:
+    """``count`` random points (:func:`monte_carlo_points`) of the 7-joint arm's proposed run,
+    ``duration`` each, on ``backend``, run by ``workers`` worker processes (started fresh,
+    their start-up in the measured time), and the study of ``points`` projected from them.
+
+    The points share one compiled library (the numbers are its parameters,
+    :mod:`satfault_drake.systems.compiled`): it is compiled once, cold, in a fresh cache
+    folder, before the workers start (``cold_build_s``, a build of the first point's diagram),
+    and the workers read it from the disk. The projection is that build plus the points'
+    wall time times ``points / count``.
+
+    Args:
+        diagrams: the folder of the scenario files.
+        count: the points measured.
+        workers: the worker processes.
+        backend: the points' backend.
+        seed: the points' random seed.
+        duration: the simulated time of each point [s].
+        points: the study's size the measured points are projected to.
+
+    Returns:
+        The row: the measured points' wall time, statuses, µs per evaluation, and the
+        projected study's wall time against :data:`MONTE_CARLO_TARGETS_S`.
+    """
+    import multiprocessing
+    import os
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    import satfault_drake.urdf_regressor as urdf_regressor
+    from satfault_drake.diagram import build_diagram
+    from satfault_drake.scenario import load_scenario
+    from satfault_drake.systems import compiled
+
+    path = str(diagrams / f"{MONTE_CARLO_SCENARIO}.yaml")
+    base = load_scenario(path)
+    jobs = [
+        (path, {**p, "backend": backend})
+        for p in monte_carlo_points(list(base.actuator.u_max), count, seed, duration)
+    ]
+    with tempfile.TemporaryDirectory() as cache:
+        before = os.environ.get("SATFAULT_CACHE_DIR")
+        os.environ["SATFAULT_CACHE_DIR"] = cache  # (the workers inherit it)
+        urdf_regressor.clear_memory_cache()
+        compiled._LIBRARIES.clear()
+        try:
+            start = time.perf_counter()
+            build_diagram(load_scenario(path, overrides=jobs[0][1]))
+            cold_build_s = time.perf_counter() - start
+            start = time.perf_counter()
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                results = list(pool.map(_monte_carlo_point, jobs))
+            wall_s = time.perf_counter() - start
+        finally:
+            urdf_regressor.clear_memory_cache()
+            if before is None:
+                del os.environ["SATFAULT_CACHE_DIR"]
+            else:
+                os.environ["SATFAULT_CACHE_DIR"] = before
+    evals = [r["derivative_evaluations"] for r in results]
+    runs = [r["run_wall_s"] for r in results]
+    statuses: dict[str, int] = {}
+    for r in results:
+        statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+    projected = cold_build_s + wall_s * points / count
+    must, aim = MONTE_CARLO_TARGETS_S
+    return {
+        "scenario": MONTE_CARLO_SCENARIO,
+        "backend": backend,
+        "workers": workers,
+        "duration": duration,
+        "seed": seed,
+        "ranges": MONTE_CARLO_RANGES,
+        "measured_points": count,
+        "statuses": statuses,
+        "cold_build_s": cold_build_s,
+        "measured_wall_s": wall_s,
+        "wall_s_per_point": wall_s / count,
+        "point_wall_s_median": statistics.median(r["point_wall_s"] for r in results),
+        "run_wall_s_median": statistics.median(runs),
+        "derivative_evaluations_median": statistics.median(evals),
+        "us_per_derivative": 1e6 * sum(runs) / max(sum(evals), 1),
+        "projected_points": points,
+        "projected_wall_s": projected,
+        "projection": f"projected from {count} points: the cold build + their wall time "
+        f"× {points}/{count}",
+        "target_s": must,
+        "aim_s": aim,
+        "target_met": projected <= must,
+        "aim_met": projected <= aim,
+    }
+
+
+def format_monte_carlo_row(row: dict[str, Any]) -> str:
+    """The Monte Carlo row as a line of text."""
+    return (
+        f"{row['projected_points']}-point Monte Carlo of {row['scenario']} "
+        f"({row['duration']:g} s each, {row['backend']}, {row['workers']} workers): "
+        f"{row['projected_wall_s'] / 60:.1f} min, {row['projection']} "
+        f"({row['measured_wall_s']:.1f} s; cold build {row['cold_build_s']:.1f} s; "
+        f"{row['us_per_derivative']:.0f} µs per derivative evaluation, "
+        f"{row['derivative_evaluations_median']:.0f} evaluations per point); "
+        f"statuses {row['statuses']}; must ≤ {row['target_s'] / 60:g} min: "
+        f"{'met' if row['target_met'] else 'NOT met'}, aim ≤ {row['aim_s'] / 60:g} min: "
+        f"{'met' if row['aim_met'] else 'not yet'}"
+    )

@@ -1039,6 +1039,13 @@ def make_parser() -> argparse.ArgumentParser:
         help="with --arms: only this arm's scenario (repeatable; default: every arm's)",
     )
     bench.add_argument(
+        "--monte-carlo",
+        type=int,
+        metavar="N",
+        help="with --arms: also N random 10 s points of the iiwa 14's proposed run on the "
+        "compiled backend, 2 worker processes, and the 1,000-point study projected from them",
+    )
+    bench.add_argument(
         "--out",
         metavar="FILE.json",
         help="the JSON report (default: a new timestamped file under runs/)",
@@ -1260,6 +1267,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise CliError("--full: not allowed with scenarios; it runs the five paper scenarios")
     if args.arms:
         return _bench_arms(args)
+    if args.monte_carlo is not None:
+        raise CliError("--monte-carlo: allowed with --arms only")
     if args.realtime:
         return _bench_realtime(args)
     quick = not args.scenarios and not args.full
@@ -1363,6 +1372,14 @@ def _bench_arms(args: argparse.Namespace) -> int:
     repeats = 1 if args.repeats is None else args.repeats
     if repeats < 1:
         raise CliError(f"--repeats: {repeats} is not allowed; at least 1")
+    monte_carlo = args.monte_carlo
+    if monte_carlo is not None and monte_carlo < 1:
+        raise CliError(f"--monte-carlo: {monte_carlo} is not allowed; at least 1 point")
+    if monte_carlo is not None and compiler() is None:
+        raise CliError(
+            "--monte-carlo: not allowed without a C compiler (cc, gcc or clang on the PATH, "
+            "or $CC): its points run compiled"
+        )
     rows = bench.arm_cost_table(
         bundled_dir(),
         overrides=overrides,
@@ -1373,8 +1390,13 @@ def _bench_arms(args: argparse.Namespace) -> int:
     )
     report = {"arms": rows, "overrides": overrides, "machine": bench.machine(),
               "command": _command_line(args)}  # fmt: skip
+    if monte_carlo is not None:
+        progress(f"{bench.MONTE_CARLO_SCENARIO}: {monte_carlo} Monte Carlo points")
+        report["monte_carlo"] = bench.monte_carlo_row(bundled_dir(), count=monte_carlo)
     _write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(bench.format_arm_cost_table(rows))
+    if monte_carlo is not None:
+        print(bench.format_monte_carlo_row(report["monte_carlo"]))
     return EXIT_OK
 
 

@@ -80,6 +80,8 @@ def test_callbacks_are_counted_per_derivative_evaluation():
         (["--repeats", "0", "--out", "b.json"], "--repeats: 0 is not allowed"),
         (["--out", "b.txt"], "a .json file"),
         (["nowhere.yaml", "--out", "b.json"], "nowhere.yaml: no such scenario file"),
+        (["--monte-carlo", "3", "--out", "b.json"], "--monte-carlo: allowed with --arms only"),
+        (["--arms", "--monte-carlo", "0", "--out", "b.json"], "--monte-carlo: 0 is not allowed"),
     ],
 )
 def test_bench_rejects_bad_input(tmp_path, args, message):
@@ -184,3 +186,24 @@ def test_the_benchs_compiled_regressor_is_the_numpy_one():
         kernel(np.concatenate([q, v, b, a]), 0.0, y)
         want = robot.Y(q, v, b, a)
         assert np.abs(y.reshape(want.shape) - want).max() <= 1e-12 * np.abs(want).max()
+
+
+def test_the_monte_carlo_points_are_drawn_within_their_ranges_from_their_seed():
+    from satfault_drake.bench import MONTE_CARLO_RANGES, monte_carlo_points
+
+    u_max = [80.0, 85.0, 40.0, 35.0, 10.0, 2.0, 3.0]
+    points = monte_carlo_points(u_max, 50, seed=4, duration=10.0)
+    assert points == monte_carlo_points(u_max, 50, seed=4, duration=10.0)  # reproducible
+    assert points != monte_carlo_points(u_max, 50, seed=5, duration=10.0)
+    r = MONTE_CARLO_RANGES
+    for p in points:
+        scale = [a / b for a, b in zip(p["actuator.u_max"], u_max, strict=True)]
+        assert all(r["u_max_scale"][0] <= s <= r["u_max_scale"][1] for s in scale)
+        assert all(r["delta"][0] <= d <= r["delta"][1] for d in p["actuator.delta"])
+        assert r["mass_scale"][0] <= p["robot.mass_scale"] <= r["mass_scale"][1]
+        assert r["fault_onset"][0] <= p["actuator.fault_onset"] <= r["fault_onset"][1]
+        assert p["duration"] == 10.0
+        load_scenario(scenario_path("iiwa14_proposed_sat_fault"), overrides=p)  # a valid point
+    # every joint's ū is scaled on its own: the points spread over the ranges
+    first = [p["actuator.u_max"][0] / u_max[0] for p in points]
+    assert max(first) - min(first) > 0.25
