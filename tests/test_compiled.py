@@ -169,6 +169,12 @@ def test_the_loop_is_called_as_an_extension_modules_function_where_pythons_heade
             call(u, 0.0, np.zeros(len(EXPRESSIONS), dtype=np.float32))
     with pytest.raises(TypeError):
         fast(u, "t", np.zeros(len(EXPRESSIONS)))
+    # the parameter array: the source's values, no fewer
+    short = source.constants[:-1]
+    with pytest.raises(ValueError, match="c must be the constants of its source"):
+        compiled.kernel(library, "kinds", 3, len(EXPRESSIONS), short)(u, 0.0, np.zeros(13))
+    with pytest.raises(ValueError, match="c must be the constants of its source"):
+        compiled.kernel(plain, "kinds", 3, len(EXPRESSIONS), short)
 
 
 def test_headers_that_do_not_compile_leave_the_library_to_ctypes(monkeypatch, tmp_path):

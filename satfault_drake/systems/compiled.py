@@ -143,9 +143,11 @@ class CSource(str):
     constants: np.ndarray
 
     def __new__(cls, text: str, constants: Sequence[float] = ()) -> CSource:
-        """Args:
-        text: the C.
-        constants: the values of the slots ``c[0]``, ``c[1]``... the text reads.
+        """The C ``text`` and its parameter array's values.
+
+        Args:
+            text: the C.
+            constants: the values of the slots ``c[0]``, ``c[1]``... the text reads.
 
         Returns:
             The source.
