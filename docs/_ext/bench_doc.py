@@ -32,6 +32,8 @@ def render(report: dict[str, Any]) -> str:
     ]
     if "arms" in report:
         table = bench.format_arm_cost_table(report["arms"])
+        if "monte_carlo" in report:
+            table += "\n\n" + bench.format_monte_carlo_row(report["monte_carlo"])
     else:
         table = bench.format_table(report)
     return "\n".join(head) + table + "\n"
