@@ -36,6 +36,8 @@ def render(report: dict[str, Any]) -> str:
     ]
     if "arms" in report:
         table = bench.format_arm_cost_table(report["arms"])
+        if "monte_carlo" in report:
+            table += "\n\n" + bench.format_monte_carlo_row(report["monte_carlo"])
     elif "realtime" in report:
         table = realtime.format_realtime_table(report["realtime"])
     else:
