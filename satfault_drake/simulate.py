@@ -63,6 +63,11 @@ class RunResult:
     out_dir: Path | None = None
 
 
+# A joint's applied torque within this fraction of ū is at its limit (the actuator's clip
+# gives ū exactly; the margin is rounding's).
+SATURATED_RTOL = 1e-9
+
+
 def tail_window(duration: float) -> float:
     """The final window the tracking metrics average over: 10 s, or a third of a shorter run."""
     return min(10.0, duration / 3.0)
@@ -76,6 +81,8 @@ METRICS: dict[str, str | None] = {
     "max_e_tail": None,
     "mean_s_tail": None,
     "max_s_tail": None,
+    "e_growth_tail": None,
+    "sat_fraction_tail": None,
     "max_e": None,
     "rms_e": None,
     "final_e": None,
@@ -96,6 +103,8 @@ METRIC_UNITS: dict[str, str] = {
     "max_e_tail": "m",
     "mean_s_tail": "rad/s",
     "max_s_tail": "rad/s",
+    "e_growth_tail": "",
+    "sat_fraction_tail": "",
     "max_e": "m",
     "rms_e": "m",
     "final_e": "m",
@@ -117,8 +126,29 @@ def metric_columns(n: int, w: int) -> list[str]:
     return out
 
 
-def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
-    """Tracking metrics of a log (SI units); their names are in METRICS, units in METRIC_UNITS."""
+def metrics(
+    log: dict[str, np.ndarray], duration: float, u_max: Sequence[float] | None = None
+) -> dict[str, Any]:
+    """Tracking metrics of a log (SI units); their names are in METRICS, units in METRIC_UNITS.
+
+    Over the tail window (:func:`tail_window`, back from the log's last time): ``e_growth_tail``
+    is mean ‖e‖ over its second half divided by that over its first half (> 1: the error
+    grows; NaN with fewer than two samples in a half), ``sat_fraction_tail`` the fraction of its
+    samples at which some joint's applied torque is at its limit ±ū (NaN without ``u_max``;
+    a joint with ū = inf never is).
+
+    Args:
+        log: The run's log (``t``, ``e``, ``s``, ``tau_cmd``, ``tau_applied``, ``theta_hat``,
+            ``delta_hat``, ``xi``).
+        duration: The scenario's duration [s] (the tail window's length is a function of it).
+        u_max: The torque limits ū per joint [N·m], for ``sat_fraction_tail``.
+
+    Returns:
+        The metrics by name (empty for an empty log).
+
+    Raises:
+        Nothing.
+    """
     t = log["t"]
     if t.size == 0:
         return {}
@@ -126,12 +156,25 @@ def metrics(log: dict[str, np.ndarray], duration: float) -> dict[str, Any]:
     s = np.linalg.norm(log["s"], axis=1)
     tail_s = tail_window(duration)
     tail = t >= t[-1] - tail_s - 1e-9
+    e_tail = e[tail]
+    half = e_tail.size // 2
+    growth = math.nan
+    if half >= 2:
+        first, second = float(e_tail[:half].mean()), float(e_tail[half:].mean())
+        growth = second / first if first > 0 else (math.inf if second > 0 else 1.0)
+    saturated = math.nan
+    if u_max is not None and len(u_max) == log["tau_applied"].shape[1]:
+        limit = np.asarray(u_max, dtype=float)
+        at_limit = np.abs(log["tau_applied"][tail]) >= limit * (1.0 - SATURATED_RTOL)
+        saturated = float(at_limit.any(axis=1).mean())
     return {
         "tail_s": tail_s,
         "mean_e_tail": float(e[tail].mean()),
         "max_e_tail": float(e[tail].max()),
         "mean_s_tail": float(s[tail].mean()),
         "max_s_tail": float(s[tail].max()),
+        "e_growth_tail": growth,
+        "sat_fraction_tail": saturated,
         "max_e": float(e.max()),
         "rms_e": float(np.sqrt(np.mean(e**2))),
         "final_e": float(e[-1]),
@@ -404,7 +447,7 @@ def run_simulation(
             bar.close()
         log = collect_log(built, context)
         wall_s = time.perf_counter() - start  # the log's collection included (a readout's)
-        run_metrics = metrics(log, duration)
+        run_metrics = metrics(log, duration, built.scenario.actuator.u_max)
         limits, limit_warning = joint_limit_report(
             log, *built.robot.joint_limits(), enforced=scenario.robot.enforce_joint_limits
         )

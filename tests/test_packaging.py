@@ -37,6 +37,7 @@ def test_the_bundled_scenarios_are_the_repository_diagrams():
     assert "fig3_proposed_sat_fault" in files.bundled_names()
     assert files.bundled_names("sweep") == [
         "sweep_fault_severity",
+        "sweep_iiwa14_monte_carlo",
         "sweep_touch_actuation",
         "sweep_touch_friction",
         "sweep_touch_mass",

@@ -202,7 +202,9 @@ def run_control(
         "machine_load": {"before": load_before, "after": machine_load()},
         "counts": {**counts, "statuses_refused": refused},
         "timing": timing,
-        "metrics": metrics(log, scenario.duration) if log["t"].size else {},
+        "metrics": metrics(log, scenario.duration, scenario.actuator.u_max)
+        if log["t"].size
+        else {},
     }
     arrays = {
         "utime": utime,

@@ -10,6 +10,7 @@ field every entry), applied by the scenario loader.
 # No `from __future__ import annotations` here: yaml_load_typed reads the fields' real types.
 
 import dataclasses as dc
+import functools
 import hashlib
 import itertools
 import json
@@ -59,6 +60,8 @@ DIGEST_PREFIX = "# sweep digest: "
 # stopped by Ctrl-C (status `interrupted`) is never written, so a resumed sweep reruns it.
 FIXED_COLUMNS = ("point", "scenario", "law")
 RUN_COLUMNS = ("status", "reason", "t_end", "wall_s", "build_s", "warnings")
+# The column of a sweep with `classify`: each run's class (satfault_drake/sweep/montecarlo.py).
+CLASS_COLUMN = "class"
 
 
 class SweepError(BadInput):
@@ -89,6 +92,40 @@ class AxisConfig:
 
 
 @dc.dataclass
+class VariantConfig:
+    """A scenario file run with overrides of its own, under a name of its own: the same arm and
+    path under another law, say, side by side with the file itself."""
+
+    # The name of the variant's runs (the `scenario` column, a panel of the figures).
+    name: str = ""
+    # The scenario file, as in `scenarios` (relative to the sweep file, or a bundled name).
+    scenario: str = ""
+    # Overrides of this variant only, applied after the sweep's `set` (the same syntax), e.g.
+    # "controller.law=aux".
+    set: list[str] = dc.field(default_factory=list)
+
+
+@dc.dataclass
+class ClassifyConfig:
+    """How each run is classified (the column `class`), in this order of precedence:
+    `stopped` (any status but completed and diverged; the reason is the row's), `diverged`
+    (the run guard stopped it as diverged), then for a completed run: `tracks`,
+    `saturated_throughout`, `diverged` (the error grows), else `misses`."""
+
+    # A completed run `tracks` when mean ‖e‖ over its tail window (the metric mean_e_tail: the
+    # last 10 s, or the last third of a shorter run) is below this [m].
+    tracks_below: float = 1e-3
+    # A completed run that does not track is `saturated_throughout` when at least this
+    # fraction of its tail window's log samples has an actuator at its limit ±ū (the metric
+    # sat_fraction_tail; 1: every sample).
+    saturated_fraction: float = 1.0
+    # A completed run that neither tracks nor stays saturated has `diverged` when mean ‖e‖
+    # over the second half of its tail window is more than this many times that over the
+    # first half (the metric e_growth_tail).
+    growth_above: float = 2.0
+
+
+@dc.dataclass
 class SweepConfig:
     # A short name, used in the default output folder and the figure title.
     name: str = "sweep"
@@ -96,6 +133,9 @@ class SweepConfig:
     description: str = ""
     # Scenario files, relative to the sweep file; each runs at every point.
     scenarios: list[str] = dc.field(default_factory=list)
+    # Further scenarios: a scenario file with overrides of its own, under its own name
+    # (VariantConfig); each runs at every point, after `scenarios`.
+    variants: list[VariantConfig] = dc.field(default_factory=list)
     # Overrides applied to every run, "FIELD=VALUE" with the value in YAML (as `satfault run
     # --set`), e.g. "duration=10", "limits.max_wall_time=600" or "actuator.u_max[1]=20".
     set: list[str] = dc.field(default_factory=list)
@@ -112,6 +152,10 @@ class SweepConfig:
     # Colour scale of the heat map: `log`, `linear`, or `auto` (log when the metric spans more
     # than two decades).
     color_scale: str = "auto"
+    # Classify each run (a column `class` in results.csv, the fraction of each class per
+    # scenario in classes.csv and classes.json, and the figure boundary.png); absent: no
+    # classes. See ClassifyConfig.
+    classify: ClassifyConfig | None = None
 
 
 @dc.dataclass
@@ -152,6 +196,7 @@ class Sweep:
             *FIXED_COLUMNS,
             *(a.column for a in self.axes),
             *RUN_COLUMNS,
+            *([CLASS_COLUMN] if self.config.classify is not None else []),
             *self.metric_columns,
         ]
 
@@ -305,20 +350,22 @@ def _resolve_axis(i: int, cfg: AxisConfig, mode: str, scenarios: list[Scenario])
 def _points(cfg: SweepConfig, axes: list[Axis]) -> list[tuple[Any, ...]]:
     if cfg.mode == "grid":
         return [tuple(p) for p in itertools.product(*(a.values for a in axes))]
-    rng = np.random.default_rng(cfg.seed)
-    columns: list[Any] = []
-    for a in axes:
-        if a.draw == "uniform":
-            columns.append(rng.uniform(a.bounds[0], a.bounds[1], cfg.samples))
-        elif a.draw == "loguniform":
-            lo, hi = np.log(a.bounds)
-            columns.append(np.exp(rng.uniform(lo, hi, cfg.samples)))
-        else:
-            picks = rng.integers(0, len(a.values), cfg.samples)
-            columns.append([a.values[k] for k in picks])
-    return [
-        tuple(a.value(c[k]) for a, c in zip(axes, columns, strict=True)) for k in range(cfg.samples)
-    ]
+    # One row of draws per point, in point order: the first N points of a sample are the
+    # points of the same sweep with samples N (a smaller study is the start of a larger one).
+    draws = np.random.default_rng(cfg.seed).random((cfg.samples, len(axes)))
+    points = []
+    for row in draws:
+        point = []
+        for a, u in zip(axes, row, strict=True):
+            lo, hi = a.bounds
+            if a.draw == "uniform":
+                point.append(float(lo + (hi - lo) * u))
+            elif a.draw == "loguniform":
+                point.append(float(np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * u)))
+            else:
+                point.append(a.value(a.values[min(int(u * len(a.values)), len(a.values) - 1)]))
+        points.append(tuple(point))
+    return points
 
 
 def flatten_metrics(metrics: dict[str, Any]) -> dict[str, Any]:
@@ -368,7 +415,9 @@ def _check_text(filename: str | Path | None, data: str | None) -> None:
     refuse_unsafe_yaml(text, "sweep", SweepError)
 
 
-def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -> Sweep:
+def load_sweep(
+    filename: str | Path | None = None, *, data: str | None = None, samples: int | None = None
+) -> Sweep:
     """Loads and checks a sweep file (or YAML text).
 
     Scenario files are relative to the sweep file (to the working folder for ``data``), or the
@@ -379,6 +428,8 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
     Args:
         filename: The sweep file, or a bundled sweep's name; None with ``data``.
         data: The sweep as YAML text, in place of a file.
+        samples: A random sweep's first ``samples`` points only (at most its own
+            ``samples``): a smaller version of the study, whose points are the study's first.
 
     Returns:
         The sweep: its scenarios, axes, points and digest.
@@ -408,6 +459,14 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
         raise _err("seed", cfg.seed, f"an integer in [0, {MAX_SEED}] (2^63 - 1)")
     if cfg.mode == "grid" and cfg.samples != 0:
         raise _err("samples", cfg.samples, "only for mode random (a grid runs every combination)")
+    if samples is not None:
+        if cfg.mode != "random":
+            raise _err("--samples", samples, "only for a sweep of mode random")
+        if not 1 <= samples <= cfg.samples:
+            raise _err("--samples", samples, f"an integer in [1, {cfg.samples}] (the sweep's)")
+        cfg.samples = samples
+    if cfg.classify is not None:
+        _check_classify(cfg.classify)
     if cfg.color_scale not in COLOR_SCALES:
         raise _err("color_scale", cfg.color_scale, f"allowed: {', '.join(COLOR_SCALES)}")
     if not cfg.scenarios:
@@ -419,27 +478,41 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
     except BadInput as e:
         raise SweepError(str(e)) from None
     files, scenarios = [], []
-    for i, name in enumerate(cfg.scenarios):
+    entries: list[tuple[str, str, list[tuple[str, Any]]]] = [
+        (f"scenarios[{i}]", name, []) for i, name in enumerate(cfg.scenarios)
+    ]
+    for i, variant in enumerate(cfg.variants):
+        where = f"variants[{i}]"
+        if not variant.scenario:
+            raise SweepError(f"{where}.scenario: missing; expected a scenario file")
+        if not re.fullmatch(r"[\w.+-]{1,100}", variant.name):
+            raise _err(f"{where}.name", variant.name, "1 to 100 letters, digits and _ . + - only")
+        try:
+            own = parse_set(variant.set, functools.partial("{}.set[{}]".format, where))
+        except BadInput as e:
+            raise SweepError(str(e)) from None
+        entries.append((where, variant.scenario, [*own.items(), ("name", variant.name)]))
+    for where, name, own_overrides in entries:
         file = (base_dir / name).resolve()
         if not file.is_file():  # a bundled scenario's name, as on the command line
             bundled = scenario_file(name) if Path(name).name == name else None
             if bundled is None:
                 raise _err(
-                    f"scenarios[{i}]", name,
+                    where if where.startswith("scenarios") else f"{where}.scenario", name,
                     f"no such scenario file ({one_line(file, 200)}), nor a bundled scenario",
                 )  # fmt: skip
             file = bundled.resolve()
         try:
-            scenario = load_scenario(file, overrides=overrides)
+            scenario = load_scenario(file, overrides={**overrides, **dict(own_overrides)})
         except ScenarioError as e:
-            with_set = " with set" if overrides else ""
-            raise SweepError(f"scenarios[{i}] ({one_line(name, 100)}{with_set}): {e}") from None
+            with_set = " with set" if overrides or own_overrides else ""
+            raise SweepError(f"{where} ({one_line(name, 100)}{with_set}): {e}") from None
         files.append(file)
         scenarios.append(scenario)
     names = [s.name for s in scenarios]
     for i, name in enumerate(names):
         if names.index(name) != i:
-            raise _err(f"scenarios[{i}]", cfg.scenarios[i], f"a second scenario named {name!r}")
+            raise _err(entries[i][0], entries[i][1], f"a second scenario named {name!r}")
     axes = [_resolve_axis(i, a, cfg.mode, scenarios) for i, a in enumerate(cfg.axes)]
     columns = [a.column for a in axes]
     for i, column in enumerate(columns):
@@ -458,6 +531,9 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
     scalar = [c for c in metrics if c != "tail_s"]
     if cfg.metric not in metrics:
         raise _err("metric", cfg.metric, f"allowed: {', '.join(scalar)}")
+    if cfg.classify is not None:
+        for scenario in scenarios:
+            _check_tail(scenario)
     points = _points(cfg, axes)
     return Sweep(
         config=cfg,
@@ -469,6 +545,34 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
         metric_columns=metrics,
         digest=_digest(scenarios, axes, points),
     )
+
+
+# A class needs this many log samples in a run's tail window (two in each half, for the
+# error's growth).
+MIN_TAIL_SAMPLES = 4
+
+
+def _check_classify(cfg: ClassifyConfig) -> None:
+    if not (math.isfinite(cfg.tracks_below) and cfg.tracks_below > 0):
+        raise _err("classify.tracks_below", cfg.tracks_below, "a finite number > 0 [m]")
+    if not 0 < cfg.saturated_fraction <= 1:
+        raise _err("classify.saturated_fraction", cfg.saturated_fraction, "a number in (0, 1]")
+    if not (math.isfinite(cfg.growth_above) and cfg.growth_above > 1):
+        raise _err("classify.growth_above", cfg.growth_above, "a finite number > 1")
+
+
+def _check_tail(scenario: Scenario) -> None:
+    """A scenario whose tail window holds too few log samples to classify a run: refused."""
+    from satfault_drake.simulate import tail_window
+
+    samples = tail_window(scenario.duration) / scenario.log_period
+    if samples < MIN_TAIL_SAMPLES:
+        raise SweepError(
+            f"classify: scenario {scenario.name}'s tail window ({tail_window(scenario.duration):g}"
+            f" s of duration {scenario.duration:g} s) holds {samples:.3g} log samples of "
+            f"log_period {scenario.log_period:g} s; a class needs at least {MIN_TAIL_SAMPLES} "
+            "(a longer duration or a shorter log_period)"
+        )
 
 
 def point_overrides(sweep: Sweep, values: Iterable[Any]) -> dict[str, Any]:
@@ -518,7 +622,11 @@ def sweep_yaml(sweep: Sweep) -> str:
     data = {
         "name": cfg.name,
         "description": cfg.description,
-        "scenarios": [str(f) for f in sweep.scenario_files],
+        "scenarios": [str(f) for f in sweep.scenario_files[: len(cfg.scenarios)]],
+        "variants": [
+            {"name": v.name, "scenario": str(f), "set": list(v.set)}
+            for v, f in zip(cfg.variants, sweep.scenario_files[len(cfg.scenarios) :], strict=True)
+        ],
         "set": list(cfg.set),
         "axes": axes,
         "mode": cfg.mode,
@@ -527,6 +635,8 @@ def sweep_yaml(sweep: Sweep) -> str:
         "metric": cfg.metric,
         "color_scale": cfg.color_scale,
     }
+    if cfg.classify is not None:
+        data["classify"] = dc.asdict(cfg.classify)
     body: str = yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
     return (
         f"{DIGEST_PREFIX}{sweep.digest}\n"

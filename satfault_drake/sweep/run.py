@@ -21,6 +21,16 @@ from satfault_drake.files import (
 )
 from satfault_drake.sweep.config import Sweep, SweepError, _err, load_sweep, sweep_yaml
 from satfault_drake.sweep.executors import dask_client, default_workers, run_dask, run_local, tasks
+from satfault_drake.sweep.montecarlo import (
+    BOUNDARY_FILE,
+    CLASSES_CSV,
+    CLASSES_JSON,
+    add_classes,
+    class_summary,
+    plot_boundary,
+    summary_csv,
+    summary_json,
+)
 from satfault_drake.sweep.store import (
     HEATMAP_FILE,
     RESULTS_FILE,
@@ -31,6 +41,7 @@ from satfault_drake.sweep.store import (
     _order,
     _parse_cell,
     finished_rows,
+    header_of,
     locked_folder,
     rewrite_in_order,
 )
@@ -46,6 +57,10 @@ class SweepResult:
     skipped: int
     wall_s: float
     heatmap: Path | None
+    # A sweep with `classify`: the fraction of each class per scenario
+    # (montecarlo.class_summary), and the boundary figure; None otherwise.
+    classes: list[dict[str, Any]] | None = None
+    boundary: Path | None = None
 
 
 def _progress_bar(total: int, skipped: int) -> ProgressBar:
@@ -121,18 +136,28 @@ def run_sweep(
     try:
         with locked_folder(sweep, out, force, note):
             rows = finished_rows(sweep, results, known)
+            if header_of(results) not in (None, sweep.columns):  # classify added or removed
+                add_classes(sweep, rows)
+                rewrite_in_order(sweep, results, rows)
             write_atomic(out / SWEEP_FILE, sweep_yaml(sweep))
             done = {_key(r, sweep) for r in rows}
             pending = [t for t in all_tasks if _key(t["row"], sweep) not in done]
             ran = _run_pending(sweep, pending, rows, results, workers, client, progress, note)
             rows.sort(key=_order(sweep))
+            add_classes(sweep, rows)  # (the thresholds may have changed since a row was run)
             rewrite_in_order(sweep, results, rows)
-            figure = None
+            figure = boundary = summary = None
+            if sweep.config.classify is not None:
+                summary = class_summary(sweep, rows)
+                write_atomic(out / CLASSES_JSON, summary_json(sweep, summary))
+                write_atomic(out / CLASSES_CSV, summary_csv(summary))
             if heatmap:
                 from satfault_drake.plotting import save_figure
                 from satfault_drake.sweep.heatmap import plot_heatmap
 
                 figure = save_figure(plot_heatmap(sweep, rows), out / HEATMAP_FILE)
+                if summary is not None and sum(not a.is_text for a in sweep.axes) >= 2:
+                    boundary = save_figure(plot_boundary(sweep, rows), out / BOUNDARY_FILE)
     finally:
         if own_client and client is not None:
             client.close()
@@ -143,6 +168,8 @@ def run_sweep(
         skipped=sweep.num_runs - ran,
         wall_s=time.perf_counter() - start,
         heatmap=figure,
+        classes=summary,
+        boundary=boundary,
     )
 
 
@@ -172,6 +199,7 @@ def _run_pending(
                 for row in stream:
                     if row["status"] == "interrupted":
                         continue  # not a result: the point runs again when resumed
+                    add_classes(sweep, [row])
                     table.append(row)
                     # As read back from results.csv: every column, numbers parsed.
                     rows.append({c: _parse_cell(c, _cell(row.get(c))) for c in sweep.columns})

@@ -23,12 +23,20 @@ from pathlib import Path
 from typing import Any
 
 from satfault_drake.files import excerpt, one_line, write_atomic
-from satfault_drake.sweep.config import DIGEST_PREFIX, Sweep, SweepError
+from satfault_drake.sweep.config import (
+    CLASS_COLUMN,
+    DIGEST_PREFIX,
+    RUN_COLUMNS,
+    Sweep,
+    SweepError,
+)
 
 RESULTS_FILE = "results.csv"
 SWEEP_FILE = "sweep.yaml"
 HEATMAP_FILE = "heatmap.png"
-_TEXT_COLUMNS = ("scenario", "law", "status", "reason", "warnings")
+# A classified sweep's (satfault_drake/sweep/montecarlo.py): removed with the heat map.
+CLASS_FILES = ("classes.csv", "classes.json", "boundary.png")
+_TEXT_COLUMNS = ("scenario", "law", "status", "reason", "warnings", "class")
 _STATUS_RE = re.compile(r"[a-z_]+")
 
 
@@ -212,7 +220,8 @@ def _set_aside(out: Path, note: Callable[[str], None]) -> None:
         kept = out / f"results-replaced-{tag}-{time.strftime('%Y%m%d-%H%M%S')}.csv"
         results.rename(kept)
         note(f"--force: the previous results are kept as {kept}")
-    (out / HEATMAP_FILE).unlink(missing_ok=True)
+    for name in (HEATMAP_FILE, *CLASS_FILES):
+        (out / name).unlink(missing_ok=True)
 
 
 def _repair_tail(path: Path) -> None:
@@ -232,6 +241,22 @@ def _garbage(results: Path, line: int, why: str) -> SweepError:
     )
 
 
+def _with_class(columns: list[str]) -> list[str]:
+    """The columns of the same sweep with ``classify`` (the class after the run's columns)."""
+    if CLASS_COLUMN in columns:
+        return list(columns)
+    at = columns.index(RUN_COLUMNS[-1]) + 1
+    return [*columns[:at], CLASS_COLUMN, *columns[at:]]
+
+
+def header_of(results: Path) -> list[str] | None:
+    """The header of results.csv, or None when there is none."""
+    if not results.exists():
+        return None
+    with open(_open_nofollow(results, os.O_RDONLY), newline="", encoding="utf-8") as f:
+        return next(csv.reader(f), None)
+
+
 def finished_rows(sweep: Sweep, results: Path, known: set[tuple[Any, ...]]) -> list[dict[str, Any]]:
     """The rows of an earlier run of this sweep, each point once; SweepError on a bad row."""
     if not results.exists() or results.stat().st_size == 0:
@@ -246,7 +271,9 @@ def finished_rows(sweep: Sweep, results: Path, known: set[tuple[Any, ...]]) -> l
             header = next(reader, None)
             if header is None:
                 return []
-            if header != sweep.columns:
+            # The same sweep with or without `classify` (the classes are recomputed).
+            without_class = [c for c in sweep.columns if c != CLASS_COLUMN]
+            if header not in (without_class, _with_class(sweep.columns)):
                 raise SweepError(
                     f"{one_line(results, 200)}: its columns are not this sweep's; move it away "
                     "or use another --out"
