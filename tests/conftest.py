@@ -202,6 +202,7 @@ SLOW_FIRST = (
     "test_progress_bar_only_on_a_terminal",
     "test_golden.py::test_run_matches_its_golden[touch_identify_excitation]",
     "test_a_killed_sweep_continues_where_it_stopped",
+    "test_the_20_point_study_resumes_after_a_kill_and_gives_the_same_classes_on_dask",
     "test_ctrl_c_leaves_a_complete_folder_or_none",
 )
 
