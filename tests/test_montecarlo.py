@@ -330,3 +330,27 @@ def test_the_20_point_study_resumes_after_a_kill_and_gives_the_same_classes_on_d
     remote = read_results(dask_out / RESULTS_FILE)
     assert _same_results(remote) == _same_results(local)  # the same classes, the same metrics
     assert (dask_out / CLASSES_CSV).read_text() == (out / CLASSES_CSV).read_text()
+
+
+def test_classify_added_to_a_finished_sweep_classifies_its_rows_without_rerunning(tmp_path):
+    from satfault_drake.sweep import run_sweep
+
+    text = (
+        f"scenarios: [{DIAGRAMS / 'fig3_proposed_sat_fault.yaml'}]\n"
+        'set: ["duration=0.3"]\naxes: [{field: actuator.delta, values: [0.0, 0.3]}]\n'
+    )
+    (tmp_path / "plain.yaml").write_text(text)
+    first = run_sweep(tmp_path / "plain.yaml", tmp_path / "out", workers=1, heatmap=False)
+    assert first.classes is None and "class" not in first.rows[0]
+    (tmp_path / "classed.yaml").write_text(text + "classify: {tracks_below: 1.0}\n")
+    second = run_sweep(tmp_path / "classed.yaml", tmp_path / "out", workers=1, heatmap=False)
+    assert second.ran == 0 and second.skipped == 2  # the same runs: nothing rerun
+    stored = read_results(tmp_path / "out" / RESULTS_FILE)
+    assert [r["class"] for r in stored] == ["tracks", "tracks"]  # e < 1 m: a loose threshold
+    assert [r["wall_s"] for r in stored] == [r["wall_s"] for r in first.rows]
+    assert second.classes is not None and second.classes[0]["fractions"]["tracks"] == 1.0
+    # A stricter threshold reclassifies the same rows, again without a rerun.
+    (tmp_path / "strict.yaml").write_text(text + "classify: {tracks_below: 1.0e-12}\n")
+    third = run_sweep(tmp_path / "strict.yaml", tmp_path / "out", workers=1, heatmap=False)
+    assert third.ran == 0
+    assert "tracks" not in [r["class"] for r in read_results(tmp_path / "out" / RESULTS_FILE)]

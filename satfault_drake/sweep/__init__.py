@@ -30,6 +30,8 @@ Runs go to worker processes (all cores by default, recycled, dying with the swee
 - :mod:`.store`: the output folder (checked, locked) and results.csv;
 - :mod:`.executors`: ``run_point`` (one run), local worker processes, Dask;
 - :mod:`.heatmap`: ``plot_heatmap``, with the fields' and metrics' units;
+- :mod:`.montecarlo`: with ``classify``, each run's class, the fraction of each class per
+  scenario, and the boundary of ``tracks`` (``plot_boundary``);
 - :mod:`.run`: ``run_sweep``, which ties them together.
 """
 
@@ -43,20 +45,24 @@ from satfault_drake.sweep.config import (
     RUN_COLUMNS,
     Axis,
     AxisConfig,
+    ClassifyConfig,
     Sweep,
     SweepConfig,
     SweepError,
+    VariantConfig,
     load_sweep,
     point_overrides,
     sweep_yaml,
 )
 from satfault_drake.sweep.executors import TASKS_PER_WORKER, default_workers, run_point
 from satfault_drake.sweep.heatmap import STATUS_MARKS, plot_heatmap
+from satfault_drake.sweep.montecarlo import CLASSES, class_summary, classify, plot_boundary
 from satfault_drake.sweep.run import SweepResult, run_sweep, summary_line
 from satfault_drake.sweep.store import HEATMAP_FILE, RESULTS_FILE, SWEEP_FILE, read_results
 
 __all__ = [
     "AXIS_KINDS",
+    "CLASSES",
     "COLOR_SCALES",
     "FIXED_COLUMNS",
     "HEATMAP_FILE",
@@ -70,12 +76,17 @@ __all__ = [
     "TASKS_PER_WORKER",
     "Axis",
     "AxisConfig",
+    "ClassifyConfig",
     "Sweep",
     "SweepConfig",
     "SweepError",
     "SweepResult",
+    "VariantConfig",
+    "class_summary",
+    "classify",
     "default_workers",
     "load_sweep",
+    "plot_boundary",
     "plot_heatmap",
     "point_overrides",
     "read_results",

@@ -371,7 +371,19 @@ def plot_boundary(sweep: Sweep, rows: list[dict[str, Any]]) -> Any:
         xs = np.array([float(r[ax_x.column]) for r in mine])
         ys = np.array([float(r[ax_y.column]) for r in mine])
         labels = np.array([r[CLASS_COLUMN] == "tracks" for r in mine], dtype=float)
-        if len(mine) > NEIGHBOURS and labels.min() != labels.max():
+        if ax_x.draw in ("uniform", "loguniform"):
+            ax.set_xlim(*ax_x.bounds)
+        if ax_y.draw in ("uniform", "loguniform"):
+            ax.set_ylim(*ax_y.bounds)
+        if labels.min() == labels.max() or len(mine) <= NEIGHBOURS:
+            why = "every run tracks" if labels.min() == 1 else "no run tracks"
+            if labels.min() != labels.max():
+                why = f"{len(mine)} runs are too few"
+            ax.text(
+                0.5, 0.02, f"no boundary: {why}", transform=ax.transAxes, ha="center",
+                fontsize=8, color="0.3",
+            )  # fmt: skip
+        else:
             x = np.column_stack([_coordinate(ax_x, mine), _coordinate(ax_y, mine)])
             vote = _vote(x, labels, np.column_stack([gx.ravel(), gy.ravel()]), skip_self=False)
             px, py = _from_unit(ax_x, xs, gx), _from_unit(ax_y, ys, gy)
