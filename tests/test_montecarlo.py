@@ -99,6 +99,20 @@ def test_samples_and_thresholds_are_checked_in_one_line(tmp_path, capsys):
         bad = small_study(tmp_path / field, classify={field: value})
         with pytest.raises(SweepError, match=rf"^classify\.{field}: "):
             load_sweep(bad)
+    # A variant names itself, and its overrides are checked as the sweep's `set` is.
+    for variant, needle in (
+        ({"name": "", "scenario": "iiwa14_law2_sat_fault.yaml"}, r"^variants\[0\]\.name: "),
+        ({"name": "v", "scenario": ""}, r"^variants\[0\]\.scenario: missing"),
+        ({"name": "v", "scenario": "iiwa14_law2_sat_fault.yaml", "set": ["x"]},
+         r"^variants\[0\]\.set\[0\]: "),
+        ({"name": "v", "scenario": "iiwa14_law2_sat_fault.yaml", "set": ["controller.law=nope"]},
+         r"^variants\[0\] \(iiwa14_law2_sat_fault.yaml with set\): controller\.law"),
+        ({"name": "iiwa14_law2_sat_fault", "scenario": "iiwa14_law2_sat_fault.yaml"},
+         r"^variants\[0\].*a second scenario named"),
+    ):  # fmt: skip
+        bad = small_study(tmp_path / "variant", variants=[variant])
+        with pytest.raises(SweepError, match=needle):
+            load_sweep(bad)
     # A tail window without the samples a class needs is refused (a result it cannot support).
     short = small_study(tmp_path / "short", set=["duration=0.01"])
     with pytest.raises(SweepError, match=r"^classify: scenario iiwa14_proposed_sat_fault's tail"):
