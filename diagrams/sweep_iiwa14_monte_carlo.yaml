@@ -2,7 +2,7 @@
 # effectiveness: the paper's three laws side by side at the same 1,000 random points, 10 s
 # each, classified (tracks, saturated_throughout, diverged, stopped, misses); docs/sweeps.md.
 #   satfault sweep sweep_iiwa14_monte_carlo --out runs/iiwa14_mc --workers 2
-#   satfault sweep sweep_iiwa14_monte_carlo --samples 40 --out runs/iiwa14_mc40   # its first 40
+#   satfault sweep sweep_iiwa14_monte_carlo --samples 64 --out runs/iiwa14_mc64   # its first 64
 # The scenarios' ū and δ are drawn on the two joints they load (joint 2, gravity-loaded, and
 # joint 4, saturated at the start); the other joints keep the scenarios' limits and no fault.
 # Law (6) is law (2)'s scenario (the same 1 kHz sampled loop) with the auxiliary filter (5):
