@@ -61,15 +61,23 @@ def memory_growth(
 ) -> dict[str, Any]:
     """Builds and runs ``count`` diagrams of a scenario in this process; the memory it took.
 
-    Each diagram is built from scratch (``build_diagram``) and run for ``duration`` seconds,
-    after ``warmup`` runs that load the libraries and fill the caches.
+    Each diagram is built from scratch (``build_diagram``) and run for ``duration`` seconds
+    (logged at the scenario's period, or once over a shorter run), after ``warmup`` runs that
+    load the libraries and fill the caches.
     """
     from satfault_drake.diagram import build_diagram
     from satfault_drake.scenario import load_scenario
     from satfault_drake.simulate import run_simulation
 
-    scenario = load_scenario(scenario_file, overrides={"duration": duration, "backend": backend})
-    scenario.log_period = min(scenario.log_period, duration)
+    log_period = load_scenario(scenario_file, overrides={"backend": backend}).log_period
+    scenario = load_scenario(
+        scenario_file,
+        overrides={
+            "duration": duration,
+            "log_period": min(log_period, duration),
+            "backend": backend,
+        },
+    )
 
     def once() -> None:
         run_simulation(scenario, built=build_diagram(scenario), warnings=[])

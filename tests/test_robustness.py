@@ -291,10 +291,14 @@ def test_inverse_kinematics_reports_an_unreachable_point():
 
 @pytest.mark.parametrize("backend", ["symbolic", "python", "compiled"])
 def test_two_hundred_diagrams_in_one_process_stay_within_the_stated_memory_bound(backend):
-    # In a fresh process, so that nothing else the suite allocates is counted.
+    # In a fresh process, so that nothing else the suite allocates is counted. Each diagram is
+    # built, initialized and run for 0.1 ms (a dozen integrator steps): what a diagram keeps
+    # does not depend on how long it ran, and the python blocks' stiff start takes about 0.5 s
+    # of CPU per 10 ms.
     code = (
         "import json; from satfault_drake.bench import memory_growth; "
-        f"print(json.dumps(memory_growth({str(FIG3)!r}, count=200, backend={backend!r})))"
+        f"print(json.dumps(memory_growth({str(FIG3)!r}, count=200, duration=1e-4, "
+        f"backend={backend!r})))"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
