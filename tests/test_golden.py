@@ -34,6 +34,12 @@ SHORT_S = {
 # seconds too (DEFAULT_BACKEND_S, or as given here).
 DEFAULT_BACKEND_S = 5.0
 DEFAULT_BACKEND_PREFIX_S: dict[str, float | None] = {
+    # law (6): its first second (under the saturation the default backend's run costs
+    # seconds of CPU per simulated second). Its compiled whole run is checked here; the
+    # default backend is held to the python blocks over 0.8 s (tests/test_backends.py) and
+    # to the fused one over 0.3 s, the fused to the compiled over 0.3 s, and both to this
+    # golden over 3 s (tests/test_fused.py, tests/test_compiled.py).
+    "fig1_law6_saturation": 1.0,
     "touch_law2_hardware": 1.0,
     "touch_proposed_hardware": 1.0,
     # the 6- and 7-joint arms: none. Their scenario's backend, python, takes minutes over the
