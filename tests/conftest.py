@@ -250,10 +250,15 @@ def assert_backends_agree(case: str, backends: tuple[str, str], duration: float)
     from satfault_drake.simulate import run_simulation
 
     name, overrides = BACKEND_CASES[case]
+    # The python blocks' stiff starts (the torques near 1e3 N·m) take minutes of wall time on a
+    # loaded machine: past the default cap of 60 s plus 60 s per simulated second, the run
+    # would stop as wall_clock_limit. Its budget here is a generous fixed one.
+    limits = {"limits.max_wall_time": 1800.0}
     logs = []
     for backend in backends:
         scenario = load_scenario(
-            scenario_path(name), overrides={**overrides, "duration": duration, "backend": backend}
+            scenario_path(name),
+            overrides={**overrides, **limits, "duration": duration, "backend": backend},
         )
         result = run_simulation(scenario, warnings=[])
         assert result.summary["status"] == "completed"
