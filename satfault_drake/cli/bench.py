@@ -100,6 +100,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="with --arms: only this arm's scenario (repeatable; default: every arm's)",
     )
     bench.add_argument(
+        "--monte-carlo",
+        type=int,
+        metavar="N",
+        help="with --arms: also N random 10 s points of the iiwa 14's proposed run on the "
+        "compiled backend, 2 worker processes, and the 1,000-point study projected from them",
+    )
+    bench.add_argument(
         "--out",
         metavar="FILE.json",
         help="the JSON report (default: a new timestamped file under runs/)",
@@ -115,6 +122,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
         raise CliError("--full: not allowed with scenarios; it runs the five paper scenarios")
     if args.arms:
         return _bench_arms(args)
+    if args.monte_carlo is not None:
+        raise CliError("--monte-carlo: allowed with --arms only")
     if args.realtime:
         return _bench_realtime(args)
     quick = not args.scenarios and not args.full
@@ -219,6 +228,11 @@ def _bench_arms(args: argparse.Namespace) -> int:
     repeats = 1 if args.repeats is None else args.repeats
     if repeats < 1:
         raise CliError(f"--repeats: {repeats} is not allowed; at least 1")
+    monte_carlo = args.monte_carlo
+    if monte_carlo is not None and monte_carlo < 1:
+        raise CliError(f"--monte-carlo: {monte_carlo} is not allowed; at least 1 point")
+    if monte_carlo is not None and not BACKENDS["compiled"].available():
+        raise CliError(f"--monte-carlo: not allowed; {BACKENDS['compiled'].refusal}")
     rows = bench.arm_cost_table(
         bundled_dir(),
         overrides=overrides,
@@ -229,6 +243,11 @@ def _bench_arms(args: argparse.Namespace) -> int:
     )
     report = {"arms": rows, "overrides": overrides, "machine": bench.machine(),
               "command": command_line(args)}  # fmt: skip
+    if monte_carlo is not None:
+        progress(f"{bench.MONTE_CARLO_SCENARIO}: {monte_carlo} Monte Carlo points")
+        report["monte_carlo"] = bench.monte_carlo_row(bundled_dir(), count=monte_carlo)
     write_outputs({target: json.dumps(report, indent=2) + "\n"}, args.force)
     print(bench.format_arm_cost_table(rows))
+    if monte_carlo is not None:
+        print(bench.format_monte_carlo_row(report["monte_carlo"]))
     return EXIT_OK
