@@ -21,6 +21,7 @@ This module imports nothing of the package.
 from __future__ import annotations
 
 import contextlib
+import copy
 import errno
 import functools
 import importlib.resources
@@ -1022,6 +1023,8 @@ def refuse_unsafe_yaml(text: str, label: str, error: type[BadInput] = BadInput) 
     A text that is not YAML passes (the parser names that error later); so does an oversized
     one only through :func:`read_yaml_file` and :func:`parse_set`, which refuse it first.
     """
+    if text in _SAFE_TEXTS:
+        return
     try:
         for event in yaml.parse(text, Loader=_Loader):
             if isinstance(event, yaml.AliasEvent):
@@ -1033,6 +1036,24 @@ def refuse_unsafe_yaml(text: str, label: str, error: type[BadInput] = BadInput) 
         raise error(f"{label}: {e}") from None
     except yaml.YAMLError:
         return
+    _remember(_SAFE_TEXTS, text, True)
+
+
+# The texts read in this process that passed refuse_unsafe_yaml, and what parse_yaml made of
+# them (copied out on each call): a sweep's worker loads the same scenario text for every
+# point. Texts up to YAML_MEMORY_CHARS, the oldest out past YAML_MEMORY_TEXTS.
+YAML_MEMORY_TEXTS = 16
+YAML_MEMORY_CHARS = 1 << 16
+_SAFE_TEXTS: dict[str, bool] = {}
+_PARSED: dict[str, Any] = {}
+
+
+def _remember(memory: dict[str, Any], text: str, value: Any) -> None:
+    if len(text) > YAML_MEMORY_CHARS:
+        return
+    while len(memory) >= YAML_MEMORY_TEXTS:
+        del memory[next(iter(memory))]
+    memory[text] = value
 
 
 def parse_yaml(text: str, label: str = "YAML", error: type[BadInput] = BadInput) -> Any:
@@ -1041,10 +1062,14 @@ def parse_yaml(text: str, label: str = "YAML", error: type[BadInput] = BadInput)
     Raises ``error`` naming ``label`` for nesting deeper than :data:`MAX_YAML_DEPTH` and for a
     key given twice in a mapping; ``yaml.YAMLError`` for text that is not YAML.
     """
+    if text in _PARSED:
+        return copy.deepcopy(_PARSED[text])
     try:
-        return yaml.load(text, Loader=_Loader)
+        value = yaml.load(text, Loader=_Loader)
     except YamlRefused as e:
         raise error(f"{label}: {e}") from None
+    _remember(_PARSED, text, copy.deepcopy(value))
+    return value
 
 
 def parse_set(

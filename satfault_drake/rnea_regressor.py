@@ -42,6 +42,7 @@ recursion staged per link (:mod:`satfault_drake.rnea_symbolic`), checked against
 from __future__ import annotations
 
 import dataclasses as dc
+import hashlib
 import time
 
 import numpy as np
@@ -223,6 +224,16 @@ class NewtonEulerModel:
             pi[k] += np.concatenate([[m], m * com, moments, products])
         self.pi = pi.ravel()
         self._setup_arrays()
+
+    def kinematics_key(self) -> bytes:
+        """The digest of the kinematics (each joint's parent, kind, axis and fixed poses): what
+        the regressor's values depend on, the masses (``pi``) left out."""
+        digest = hashlib.sha256(repr(self.n).encode())
+        for j in self.joints:
+            digest.update(repr((j.parent, bool(j.revolute))).encode())
+            for array in (j.axis, j.R0, j.p0, j.R1, j.p1):
+                digest.update(np.asarray(array, dtype=float).tobytes())
+        return digest.digest()
 
     def _setup_arrays(self) -> None:
         J = self.joints
@@ -424,21 +435,34 @@ def independent_columns(W: np.ndarray, tol: float) -> np.ndarray:
     return np.array(kept, dtype=np.int64)
 
 
-def build(
-    model: NewtonEulerModel, gravity: np.ndarray, structural_zeros: bool = True
-) -> NewtonEulerData:
-    """The base parameters of the model (see the module doc)."""
-    start = time.perf_counter()
+# The base columns of the arms met in this process (_base_columns), by their kinematics, the
+# gravity and the candidate columns: the points of a sweep over the masses (robot.mass_scale)
+# and the controller's numbers share them. Oldest out past this many arms.
+_BASE_COLUMNS: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+BASE_COLUMNS_MAX = 16
+
+
+def _base_columns(
+    model: NewtonEulerModel, gravity: np.ndarray, candidates: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The base columns among ``candidates`` (indices into them, in body order), the dependent
+    ones, and K: each dependent column as a combination of the base ones. They are a function
+    of the regressor, whose rows (random states) depend on the kinematics and the gravity
+    alone, not on the masses: kept in memory by those, read-only."""
+    key = hashlib.sha256(
+        b"".join(
+            [
+                model.kinematics_key(),
+                np.asarray(gravity, dtype=float).tobytes(),
+                np.asarray(candidates, dtype=np.int64).tobytes(),
+                repr((RANK_SEED, STATES_PER_JOINT, RANK_TOL)).encode(),
+            ]
+        )
+    ).digest()
+    found = _BASE_COLUMNS.get(key)
+    if found is not None:
+        return found
     n = model.n
-    pi = model.pi
-    candidates = np.arange(10 * n)
-    if structural_zeros:
-        per_body = np.abs(pi.reshape(n, 10)).max(axis=1, keepdims=True)
-        scale = np.broadcast_to(np.maximum(per_body, 1e-300), (n, 10)).ravel()
-        massless = np.repeat(pi.reshape(n, 10)[:, 0] == 0.0, 10)
-        candidates = candidates[(np.abs(pi) > ZERO_TOL * scale) & ~massless]
-    if candidates.size == 0:
-        raise NewtonEulerError("the URDF has no moving body with mass")
     rng = np.random.default_rng(RANK_SEED)
     rows = []
     for _ in range(STATES_PER_JOINT * n):
@@ -457,6 +481,31 @@ def build(
     K[np.abs(K) < 1e-12 * max(1.0, float(np.abs(K).max(initial=0.0)))] = 0.0
     order = np.argsort(candidates[base])  # keep the base columns in body order
     base, K = base[order], K[order]
+    for array in (base, dep, K):
+        array.setflags(write=False)
+    while len(_BASE_COLUMNS) >= BASE_COLUMNS_MAX:
+        del _BASE_COLUMNS[next(iter(_BASE_COLUMNS))]
+    _BASE_COLUMNS[key] = (base, dep, K)
+    return base, dep, K
+
+
+def build(
+    model: NewtonEulerModel, gravity: np.ndarray, structural_zeros: bool = True
+) -> NewtonEulerData:
+    """The base parameters of the model (see the module doc)."""
+    start = time.perf_counter()
+    n = model.n
+    pi = model.pi
+    candidates = np.arange(10 * n)
+    if structural_zeros:
+        per_body = np.abs(pi.reshape(n, 10)).max(axis=1, keepdims=True)
+        scale = np.broadcast_to(np.maximum(per_body, 1e-300), (n, 10)).ravel()
+        massless = np.repeat(pi.reshape(n, 10)[:, 0] == 0.0, 10)
+        candidates = candidates[(np.abs(pi) > ZERO_TOL * scale) & ~massless]
+    if candidates.size == 0:
+        raise NewtonEulerError("the URDF has no moving body with mass")
+    base, dep, K = _base_columns(model, gravity, candidates)
+    r = base.size
     cols = candidates[base]
     theta = pi[cols] + (K @ pi[candidates[dep]] if dep.size else 0.0)
 

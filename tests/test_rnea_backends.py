@@ -20,7 +20,7 @@ from test_arms import ARM_CONFIGS, SMALL
 from satfault_drake import checks
 from satfault_drake.ops import StagedOps, expressions
 from satfault_drake.robot import NewtonEulerRegressor, RobotModel
-from satfault_drake.scenario import RobotConfig, load_scenario
+from satfault_drake.scenario import RobotConfig, dump_scenario, load_scenario
 from satfault_drake.simulate import run_simulation
 from satfault_drake.systems import backends, compiled, regressor, task_space_reference
 from satfault_drake.systems.block import Setup
@@ -239,3 +239,60 @@ def test_the_arms_compiled_loop_is_the_same_c_at_every_build(monkeypatch):
         build_diagram(scenario, RobotModel(scenario.robot))
     assert len(sources) == 4  # the loop's and the readouts', twice
     assert sources[:2] == sources[2:]
+
+
+def test_the_base_columns_are_cached_by_the_kinematics_not_the_masses(monkeypatch):
+    """A second build of the 7-joint arm with other masses reuses its base columns (the
+    regressor, a function of the kinematics, is not evaluated again) and gives the Θ of a build
+    without the cache, bit for bit; another arm, or the same arm with other gravity, does
+    not hit the entry."""
+    import satfault_drake.rnea_regressor as ne
+
+    monkeypatch.setattr(ne, "_BASE_COLUMNS", {})
+    calls = {"full": 0}
+    full = ne.NewtonEulerModel.full
+
+    def counted(self, *args):  # noqa: ANN001, ANN002, ANN202
+        calls["full"] += 1
+        return full(self, *args)
+
+    monkeypatch.setattr(ne.NewtonEulerModel, "full", counted)
+    iiwa = RobotModel(RobotConfig(**ARM_CONFIGS["iiwa14"]))
+    assert calls["full"] > 0 and len(ne._BASE_COLUMNS) == 1
+    calls["full"] = 0
+    heavier = RobotModel(RobotConfig(**{**ARM_CONFIGS["iiwa14"], "mass_scale": 1.1}))
+    assert calls["full"] == 0 and len(ne._BASE_COLUMNS) == 1  # hit
+    assert not np.array_equal(heavier.theta_true, iiwa.theta_true)
+    reg = heavier.regressor
+    assert isinstance(reg, NewtonEulerRegressor)
+    monkeypatch.setattr(ne, "_BASE_COLUMNS", {})
+    fresh = ne.build(reg.model, reg.gravity)  # (no entry: computed again)
+    assert calls["full"] > 0
+    np.testing.assert_array_equal(fresh.columns, reg.data.columns)
+    np.testing.assert_array_equal(fresh.theta_true, heavier.theta_true)
+    assert fresh.names == reg.data.names
+    calls["full"] = 0
+    RobotModel(RobotConfig(**ARM_CONFIGS["ur5e"]))  # another arm: its own entry
+    assert calls["full"] > 0 and len(ne._BASE_COLUMNS) == 2
+    calls["full"] = 0
+    ne.build(reg.model, 0.5 * reg.gravity)  # other gravity: its own entry
+    assert calls["full"] > 0 and len(ne._BASE_COLUMNS) == 3
+    monkeypatch.setattr(ne, "BASE_COLUMNS_MAX", 3)
+    ne.build(reg.model, 0.25 * reg.gravity)  # bounded: the oldest goes
+    assert len(ne._BASE_COLUMNS) == 3
+
+
+def test_the_cache_of_parsed_scenario_texts_copies_each_out(monkeypatch):
+    """The parsed scenario text kept in memory is copied out: overrides applied to one load
+    never reach the next, and the next load of the same text gives what a first parse does."""
+    from satfault_drake import files
+
+    monkeypatch.setattr(files, "_PARSED", {})
+    path = scenario_path("iiwa14_proposed_sat_fault")
+    first = load_scenario(path, overrides={"actuator.u_max[0]": 50.0, "robot.mass_scale": 1.1})
+    assert len(files._PARSED) == 1
+    again = load_scenario(path)
+    monkeypatch.setattr(files, "_PARSED", {})
+    fresh = load_scenario(path)
+    assert first.actuator.u_max[0] == 50.0 and again.actuator.u_max[0] != 50.0
+    assert dump_scenario(again) == dump_scenario(fresh)  # (Drake's configs have no ==)

@@ -49,6 +49,7 @@ import dataclasses as dc
 import functools
 import hashlib
 import importlib.util
+import math
 import os
 import shutil
 import subprocess
@@ -177,7 +178,7 @@ class _Writer:
     def number(self, x: float) -> str:
         """The number ``x`` as C: a new slot of ``c`` holding it, or (:data:`_LITERAL`) the
         literal."""
-        if x in _LITERAL or not np.isfinite(x):
+        if x in _LITERAL or not math.isfinite(x):
             return _number(x)
         self.constants.append(float(x))
         return f"c[{len(self.constants) - 1}]"
@@ -228,9 +229,12 @@ class _Writer:
     def arg(self, a: object) -> str:
         if isinstance(a, sym.Expression):
             # a subexpression other than a leaf gets its own local, so that a value the
-            # expressions share is computed once
-            if a.get_kind() in (K.Var, K.Constant):
-                return self.expr(a)
+            # expressions share is computed once (a leaf as expr writes it)
+            kind = a.get_kind()
+            if kind == K.Constant:
+                return self.number(a.Evaluate())
+            if kind == K.Var:
+                return self.names[next(iter(a.GetVariables())).get_id()]
             return self.local(a)
         return self.number(float(a))  # type: ignore[arg-type]
 

@@ -323,6 +323,9 @@ class _Fusion:
         self.memory: list[_Memory] = []
         self.flags: list[_Memory] = []
         self.rates: dict[str, np.ndarray] = {}  # block -> ẋ (or its Euler rate)
+        # each stage's variables read (by its variable's id), shared by the plans of the loop
+        # and the readouts (shared_plan)
+        self.variables_of: dict[int, set[int]] = {}
         produced = {k for b in blocks for k in b.outputs}
         produced |= {b.state.port for b in blocks if b.state is not None}
         self.external = {k for b in blocks for k in b.inputs} - produced - set(sources)
@@ -486,7 +489,7 @@ class _Fusion:
         signals = [(name, e.size) for name, e in outputs]
         if self.compiled:  # the same planned values, one compiled call for every sample
             values = [as_expression(e) for e in np.concatenate([e for _, e in outputs])]
-            plan = shared_plan(self.ops.stages, values, first)
+            plan = shared_plan(self.ops.stages, values, first, self.variables_of)
             levels, finals = plan.levels, plan.finals
             unit = self.units["readouts"]
             name = f"readout{len(unit.sources) + 1}"
@@ -522,7 +525,7 @@ class _Fusion:
         shared values per depth, each passing on what the levels above it read, then one
         system for the finals (:func:`~satfault_drake.systems.plan.emit_chain`), or the
         compiled loop; returns the finals' port."""
-        plan = shared_plan(self.ops.stages, finals, carried)
+        plan = shared_plan(self.ops.stages, finals, carried, self.variables_of)
         if self.compiled and name == "hot":  # the loop as one compiled function
             return self._compiled(builder, name, plan.levels, plan.finals, source, carried)
         first, last = emit_chain(

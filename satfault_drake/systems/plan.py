@@ -89,6 +89,7 @@ def shared_plan(
     stages: Sequence[tuple[np.ndarray, np.ndarray]],
     finals: Sequence[sym.Expression],
     available: Sequence[sym.Variable],
+    variables_of: dict[int, set[int]] | None = None,
 ) -> Plan:
     """The shared values the ``finals`` need from the ``available`` variables, grouped by
     depth (a value is one level above the deepest value it reads), and the finals.
@@ -96,15 +97,34 @@ def shared_plan(
     A value read at one place only, or one cheap enough to repeat (:data:`INLINE_COST`), is
     written into its readers: it then costs no variable and no level, and each variable a
     level passes on is copied into every later system's environment at every evaluation.
+
+    Args:
+        stages: the shared values, (variables, expressions), each reading only earlier ones.
+        finals: the values wanted.
+        available: the variables given (the inputs).
+        variables_of: the ids of the variables each stage's expression reads, by the id of
+            the stage's variable: filled here, and read by a later plan of the same stages
+            (an id names one variable of the process, so one expression).
+
+    Returns:
+        The plan.
     """
     defs: dict[int, tuple[sym.Variable, sym.Expression]] = {}
     for variables, exprs in stages:  # a stage reads only earlier stages
         for v, e in zip(variables, exprs, strict=True):
             defs[v.get_id()] = (v, e)
     have = {v.get_id() for v in available}
+    wanted = set(defs) - have  # the stages a value may read
+    known = {} if variables_of is None else variables_of
 
     def reads(e: sym.Expression) -> set[int]:
-        return {v.get_id() for v in e.GetVariables() if v.get_id() in defs} - have
+        return set(map(_ID, e.GetVariables())) & wanted
+
+    def reads_stage(i: int) -> set[int]:
+        ids = known.get(i)
+        if ids is None:
+            ids = known[i] = set(map(_ID, defs[i][1].GetVariables()))
+        return ids & wanted
 
     needed: set[int] = set()
     todo = [i for f in finals for i in reads(f)]
@@ -112,7 +132,7 @@ def shared_plan(
         i = todo.pop()
         if i not in needed:
             needed.add(i)
-            todo.extend(reads(defs[i][1]))
+            todo.extend(reads_stage(i))
     readers = [defs[i][1] for i in needed] + list(finals)
     # each variable's occurrences in the readers' text, one pass over it
     names = collections.Counter(m for e in readers for m in _NAME.findall(str(e)))
@@ -120,7 +140,7 @@ def shared_plan(
     inlined: dict[int, sym.Expression] = {}
     exprs: dict[int, sym.Expression] = {}
     for i in (i for i in defs if i in needed):  # in definition order
-        exprs[i] = _substitute(defs[i][1], reads(defs[i][1]), inlined, defs)
+        exprs[i] = _substitute(defs[i][1], reads_stage(i), inlined, defs)
         k = occurrences[i]
         if k == 1 or (k - 1) * _cost(exprs[i], INLINE_COST // max(k - 1, 1)) <= INLINE_COST:
             inlined[i] = exprs[i]
@@ -138,6 +158,9 @@ def shared_plan(
     top = max(depth.values(), default=0)
     levels = [[(defs[i][0], kept[i]) for i in kept if depth[i] == d] for d in range(1, top + 1)]
     return Plan(levels, out)
+
+
+_ID = sym.Variable.get_id
 
 
 def _cost(e: sym.Expression, limit: float = math.inf) -> float:
