@@ -201,7 +201,7 @@ class _Writer:
         _, args = e.Unapply()
         if kind in (K.Add, K.Mul):  # args: the constant, then the terms (factors)
             op = " + " if kind == K.Add else " * "
-            return "(" + op.join(self.arg(a) for a in args) + ")"
+            return "(" + op.join([self.arg(a) for a in args]) + ")"
         if kind == K.Div:
             return f"({self.arg(args[0])} / {self.arg(args[1])})"
         if kind == K.Pow:  # (an exponent that is a number stays one: pow(x, 2.0) is x * x)
@@ -256,11 +256,12 @@ class _Writer:
 
 
 def _number(x: float) -> str:
-    if np.isnan(x):
+    x = float(x)
+    if math.isnan(x):
         return "NAN"
-    if np.isinf(x):
+    if math.isinf(x):
         return "INFINITY" if x > 0 else "(-INFINITY)"
-    return repr(float(x))
+    return repr(x)
 
 
 def c_source(
