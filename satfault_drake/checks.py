@@ -20,12 +20,13 @@ wrong size for the arm and a start at a singular configuration are errors of
 from __future__ import annotations
 
 import dataclasses as dc
+import hashlib
 
 import numpy as np
 
 from satfault_drake.files import not_allowed
 from satfault_drake.laws import Law, law_of
-from satfault_drake.robot import RobotModel
+from satfault_drake.robot import RobotModel, urdf_path
 from satfault_drake.scenario import Scenario, ScenarioError, Sizes, load_warnings
 from satfault_drake.systems.backends import backend_of
 from satfault_drake.systems.desired_trajectory import desired, trajectory_arrays
@@ -98,8 +99,60 @@ class DesiredJointPath:
     residual: np.ndarray
 
 
+# The paths found in this process (desired_joint_path), by what they depend on: the arm's
+# kinematics (its robot fields but the masses, and its URDF file), the desired trajectory, the
+# start and the duration. A sweep's worker over the numbers (ū, δ, masses) finds its path
+# once. The oldest out past this many.
+_PATHS: dict[bytes, DesiredJointPath] = {}
+PATHS_MAX = 16
+
+
+def _path_key(scenario: Scenario, robot: RobotModel) -> bytes | None:
+    """The key of the path in :data:`_PATHS`; None for a robot model of another class (its
+    inverse kinematics may be its own) or a URDF that cannot be read."""
+    if type(robot) is not RobotModel:
+        return None
+    config = robot.config
+    try:
+        urdf = urdf_path(config.urdf).read_bytes()
+    except OSError:
+        return None
+    fields = (
+        repr(dc.replace(config, mass_scale=1.0)),  # (the masses move no frame)
+        repr(scenario.trajectory),
+        repr([float(x) for x in scenario.initial.q]),
+        repr(float(scenario.duration)),
+        repr((CHECK_SPACING, MAX_CHECK_POINTS, REACH_TOL)),
+    )
+    digest = hashlib.sha256(urdf)
+    for text in fields:
+        digest.update(text.encode() + b"\0")
+    return digest.digest()
+
+
 def desired_joint_path(scenario: Scenario, robot: RobotModel) -> DesiredJointPath:
-    """Inverse kinematics along X^d(t), from the start configuration, continued in time."""
+    """Inverse kinematics along X^d(t), from the start configuration, continued in time.
+
+    Args:
+        scenario: gives the desired trajectory, the start configuration and the duration.
+        robot: the arm's model.
+
+    Returns:
+        The path (a copy of the one found before for the same kinematics, trajectory, start
+        and duration in this process).
+    """
+    key = _path_key(scenario, robot)
+    found = _PATHS.get(key) if key is not None else None
+    if found is None:
+        found = _find_path(scenario, robot)
+        if key is not None:
+            while len(_PATHS) >= PATHS_MAX:
+                del _PATHS[next(iter(_PATHS))]
+            _PATHS[key] = found
+    return DesiredJointPath(t=found.t.copy(), q=found.q.copy(), residual=found.residual.copy())
+
+
+def _find_path(scenario: Scenario, robot: RobotModel) -> DesiredJointPath:
     count = int(min(MAX_CHECK_POINTS, np.ceil(scenario.duration / CHECK_SPACING))) + 1
     times = np.linspace(0.0, scenario.duration, count)
     arrays = trajectory_arrays(scenario.trajectory)

@@ -296,3 +296,38 @@ def test_the_cache_of_parsed_scenario_texts_copies_each_out(monkeypatch):
     fresh = load_scenario(path)
     assert first.actuator.u_max[0] == 50.0 and again.actuator.u_max[0] != 50.0
     assert dump_scenario(again) == dump_scenario(fresh)  # (Drake's configs have no ==)
+
+
+def test_the_desired_joint_path_cache_is_keyed_by_the_kinematics_and_the_trajectory(
+    monkeypatch,
+):
+    """A second point with other numbers (ū, masses) reuses the path found by inverse
+    kinematics, equal to one found afresh; another duration or another start does not."""
+    monkeypatch.setattr(checks, "_PATHS", {})
+    found = []
+    find = checks._find_path
+
+    def counted(scenario, robot):  # noqa: ANN001, ANN202
+        found.append(scenario.duration)
+        return find(scenario, robot)
+
+    monkeypatch.setattr(checks, "_find_path", counted)
+    path = scenario_path("iiwa14_proposed_sat_fault")
+    first = load_scenario(path, overrides={"duration": 2.0})
+    other = load_scenario(
+        path, overrides={"duration": 2.0, "robot.mass_scale": 1.2, "actuator.u_max[0]": 60.0}
+    )
+    a = checks.desired_joint_path(first, RobotModel(first.robot))
+    b = checks.desired_joint_path(other, RobotModel(other.robot))
+    assert found == [2.0]  # hit
+    fresh = find(other, RobotModel(other.robot))
+    for x, y in ((a, fresh), (b, fresh)):
+        np.testing.assert_array_equal(x.q, y.q)
+        np.testing.assert_array_equal(x.residual, y.residual)
+    b.q[:] = np.nan  # a copy: the kept path is untouched
+    assert np.isfinite(checks.desired_joint_path(first, RobotModel(first.robot)).q).all()
+    longer = load_scenario(path, overrides={"duration": 3.0})
+    checks.desired_joint_path(longer, RobotModel(longer.robot))
+    moved = load_scenario(path, overrides={"duration": 2.0, "initial.q[0]": 0.1})
+    checks.desired_joint_path(moved, RobotModel(moved.robot))
+    assert found == [2.0, 3.0, 2.0] and len(checks._PATHS) == 3
