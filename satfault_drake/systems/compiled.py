@@ -49,6 +49,7 @@ import dataclasses as dc
 import functools
 import hashlib
 import importlib.util
+import math
 import os
 import shutil
 import subprocess
@@ -177,7 +178,7 @@ class _Writer:
     def number(self, x: float) -> str:
         """The number ``x`` as C: a new slot of ``c`` holding it, or (:data:`_LITERAL`) the
         literal."""
-        if x in _LITERAL or not np.isfinite(x):
+        if x in _LITERAL or not math.isfinite(x):
             return _number(x)
         self.constants.append(float(x))
         return f"c[{len(self.constants) - 1}]"
@@ -200,7 +201,7 @@ class _Writer:
         _, args = e.Unapply()
         if kind in (K.Add, K.Mul):  # args: the constant, then the terms (factors)
             op = " + " if kind == K.Add else " * "
-            return "(" + op.join(self.arg(a) for a in args) + ")"
+            return "(" + op.join([self.arg(a) for a in args]) + ")"
         if kind == K.Div:
             return f"({self.arg(args[0])} / {self.arg(args[1])})"
         if kind == K.Pow:  # (an exponent that is a number stays one: pow(x, 2.0) is x * x)
@@ -228,9 +229,12 @@ class _Writer:
     def arg(self, a: object) -> str:
         if isinstance(a, sym.Expression):
             # a subexpression other than a leaf gets its own local, so that a value the
-            # expressions share is computed once
-            if a.get_kind() in (K.Var, K.Constant):
-                return self.expr(a)
+            # expressions share is computed once (a leaf as expr writes it)
+            kind = a.get_kind()
+            if kind == K.Constant:
+                return self.number(a.Evaluate())
+            if kind == K.Var:
+                return self.names[next(iter(a.GetVariables())).get_id()]
             return self.local(a)
         return self.number(float(a))  # type: ignore[arg-type]
 
@@ -252,11 +256,12 @@ class _Writer:
 
 
 def _number(x: float) -> str:
-    if np.isnan(x):
+    x = float(x)
+    if math.isnan(x):
         return "NAN"
-    if np.isinf(x):
+    if math.isinf(x):
         return "INFINITY" if x > 0 else "(-INFINITY)"
-    return repr(float(x))
+    return repr(x)
 
 
 def c_source(
