@@ -137,11 +137,23 @@ def update_goldens(
     diagrams_dir: Path | None = None,
     golden_dir: Path = GOLDEN_DIR,
     echo: bool = True,
+    overrides: Mapping[str, object] | None = None,
 ) -> dict[str, str]:
     """Reruns the scenarios and rewrites the goldens that changed; returns (and prints) what did.
 
     A golden the new run matches within tolerance is left untouched (not rewritten with
     differences at rounding level).
+
+    Args:
+        names: The scenarios (default: every one of ``diagrams_dir``).
+        diagrams_dir: The folder of the scenario files (default: the bundled ones).
+        golden_dir: The folder of the goldens.
+        echo: Print each scenario's change.
+        overrides: Field overrides applied to every scenario (``satfault golden --set``): the
+            goldens written are then of the changed runs.
+
+    Returns:
+        Each scenario's change: "new", "unchanged ..." or "CHANGED" and the report.
 
     Raises:
         GoldenRunStoppedError: a run stopped early; its golden is not written (the goldens of the
@@ -153,7 +165,9 @@ def update_goldens(
     folder = Path(diagrams_dir) if diagrams_dir is not None else bundled_dir()
     changes = {}
     for name in names if names is not None else scenario_names(folder):
-        result = run_simulation(load_scenario(folder / f"{name}.yaml"))
+        result = run_simulation(
+            load_scenario(folder / f"{name}.yaml", overrides=dict(overrides or {}))
+        )
         if result.summary["status"] != "completed":
             raise GoldenRunStoppedError(name, result.summary)
         path = golden_path(name, golden_dir)

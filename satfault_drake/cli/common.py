@@ -171,6 +171,23 @@ def one_output(
     parser.add_argument("--force", action="store_true", help="replace an existing --out file")
 
 
+def set_option(parser: argparse.ArgumentParser, applies_to: str) -> None:
+    """The --set option of a command that runs scenarios, read as ``satfault run --set``.
+
+    Args:
+        parser: The command's parser.
+        applies_to: What the overrides apply to, for the help (e.g. "every scenario it runs").
+    """
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help=f"override a field of {applies_to} by its dotted path, the value in YAML, as "
+        "satfault run --set (repeatable), e.g. --set duration=5",
+    )
+
+
 def os_error_message(e: OSError) -> str:
     if e.strerror and e.filename:
         return f"{e.filename}: {e.strerror}"

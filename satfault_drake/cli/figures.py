@@ -17,11 +17,12 @@ from satfault_drake.cli.common import (
     paper_scenarios_dir,
     read_run,
     refuse_existing,
+    set_option,
     subparser,
     warn_if_stopped,
     write_outputs,
 )
-from satfault_drake.files import check_output_folder, one_line
+from satfault_drake.files import check_output_folder, one_line, parse_set
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -91,7 +92,8 @@ def _touch_figures(args: argparse.Namespace) -> int:
             from satfault_drake.simulate import run_simulation, write_run
 
             scenario = load_scenario(
-                paper_scenarios_dir(TOUCH_FIGURE_RUNS.values()) / f"{run_name}.yaml"
+                paper_scenarios_dir(TOUCH_FIGURE_RUNS.values()) / f"{run_name}.yaml",
+                overrides=parse_set(args.set),
             )
             save = Path(args.save_runs) / run_name if args.save_runs else None
             if save is not None:
@@ -135,7 +137,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "2-core machine, the others a few seconds).",
         "examples:\n"
         "  satfault figures --out figures --save-runs runs/paper\n"
-        "  satfault figures --from runs/paper --out figures --force",
+        "  satfault figures --from runs/paper --out figures --force\n"
+        "  satfault figures --out runs/short --set duration=5",
     )
     figures.add_argument(
         "--out",
@@ -166,10 +169,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="make the simulated Figs. 6 and 7 of the experiment instead (fig6.png, fig7.png "
         "from diagrams/touch_law2_saturation.yaml and diagrams/touch_proposed_sat_fault.yaml)",
     )
+    set_option(figures, "every scenario it runs (not with --from)")
     figures.set_defaults(func=cmd_figures)
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
+    if args.set and args.from_dir is not None:
+        raise CliError("--set: not allowed with --from; the runs are read, not run")
     if getattr(args, "touch", False):
         return _touch_figures(args)
     out = _figures_folder(args.out)
@@ -194,7 +200,10 @@ def cmd_figures(args: argparse.Namespace) -> int:
         from satfault_drake.simulate import run_simulation, write_run
 
         folder = paper_scenarios_dir(FIGURE_RUNS.values())
-        scenarios = {k: load_scenario(folder / f"{n}.yaml") for k, n in FIGURE_RUNS.items()}
+        over = parse_set(args.set)
+        scenarios = {
+            k: load_scenario(folder / f"{n}.yaml", overrides=over) for k, n in FIGURE_RUNS.items()
+        }
         save = Path(args.save_runs) if args.save_runs else None
         saves = {}
         if save is not None:

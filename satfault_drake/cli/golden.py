@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 from satfault_drake import files
-from satfault_drake.cli.common import EXIT_OK, EXIT_STOPPED, CliError, subparser
-from satfault_drake.files import one_line
+from satfault_drake.cli.common import EXIT_OK, EXIT_STOPPED, CliError, set_option, subparser
+from satfault_drake.files import one_line, parse_set
 
 # The backends `satfault golden --backend` checks with (satfault_drake/scenario.py BACKENDS;
 # written out here so the parser is built without importing Drake).
@@ -28,7 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "compared, no golden written). --update rewrites the goldens and prints what changed: "
         "a deliberate act, never automatic.",
         "examples:\n  satfault golden ideal fig3_proposed_sat_fault\n  satfault golden --update\n"
-        "  satfault golden --backend compiled",
+        "  satfault golden --backend compiled\n  satfault golden ideal --set duration=5",
     )
     gold.add_argument(
         "names",
@@ -56,6 +56,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=GOLDEN_BACKENDS,
         help="check the runs on this backend instead of each scenario's own (a scenario that "
         "refuses it is listed, not run); the goldens themselves are made with their own",
+    )
+    set_option(
+        gold,
+        "every scenario it runs: a shorter run is checked against its golden's first samples; "
+        "with --update the goldens written are of the changed runs",
     )
     gold.set_defaults(func=cmd_golden)
 
@@ -90,9 +95,10 @@ def cmd_golden(args: argparse.Namespace) -> int:
             "--backend: only for checking; --update makes the goldens with each scenario's own "
             "backend"
         )
+    overrides = parse_set(args.set)
     if args.update:
         try:
-            golden.update_goldens(names, diagrams, golden_dir)
+            golden.update_goldens(names, diagrams, golden_dir, overrides=overrides)
         except golden.GoldenRunStoppedError as e:
             print(f"satfault: golden {e}; its golden is not written", file=sys.stderr)
             return EXIT_STOPPED
@@ -105,7 +111,7 @@ def cmd_golden(args: argparse.Namespace) -> int:
                 f"{name}: no golden {golden.golden_path(name, golden_dir)}; "
                 "make it with satfault golden --update"
             )
-        over = {"backend": args.backend} if args.backend else {}
+        over = {**overrides, **({"backend": args.backend} if args.backend else {})}
         scenario = load_scenario(diagrams / f"{name}.yaml", overrides=over)
         try:
             built = build_diagram(scenario)
@@ -119,7 +125,11 @@ def cmd_golden(args: argparse.Namespace) -> int:
             stop = golden.GoldenRunStoppedError(name, result.summary)
             print(f"satfault: golden {stop}; not checked", file=sys.stderr)
             return EXIT_STOPPED
-        passed, report = golden.check_golden(name, result.log, golden.load_golden(name, golden_dir))
+        reference = golden.load_golden(name, golden_dir)
+        if overrides:  # a shorter run: the golden's samples over its time
+            kept = len(golden.downsample(result.log)["t"])
+            reference = {k: v[:kept] for k, v in reference.items()}
+        passed, report = golden.check_golden(name, result.log, reference)
         on = f" (backend {args.backend})" if args.backend else ""
         print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}{on}")
         if not passed:

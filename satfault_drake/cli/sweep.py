@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from satfault_drake.cli.common import EXIT_OK, default_out_dir, subparser
+from satfault_drake.cli.common import EXIT_OK, default_out_dir, set_option, subparser
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +23,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "examples:\n"
         "  satfault sweep diagrams/sweep_fault_severity.yaml --out runs/severity\n"
         "  satfault sweep my_sweep.yaml --out runs/mine --workers 2\n"
-        "  satfault sweep my_sweep.yaml --out runs/mine --scheduler tcp://10.0.0.5:8786",
+        "  satfault sweep my_sweep.yaml --out runs/mine --scheduler tcp://10.0.0.5:8786\n"
+        "  satfault sweep sweep_touch_mass --out runs/mass_short --set duration=1",
     )
     sweep.add_argument("sweep_file", metavar="SWEEP.yaml", help="the sweep YAML file")
     sweep.add_argument(
@@ -48,13 +49,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="start this sweep in a folder of another one (its results.csv is kept renamed)",
     )
     sweep.add_argument("--quiet", action="store_true", help="no progress bar, no result line")
+    set_option(
+        sweep,
+        "every run, after the sweep file's own set: (kept in DIR/sweep.yaml; a resume with "
+        "another --set is another sweep)",
+    )
     sweep.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from satfault_drake.sweep import load_sweep, run_sweep, summary_line
 
-    sweep = load_sweep(args.sweep_file)
+    sweep = load_sweep(args.sweep_file, extra_set=args.set)
     out = Path(args.out) if args.out else default_out_dir(sweep.config.name)
     show = not args.quiet and sys.stderr.isatty()
     result = run_sweep(

@@ -16,7 +16,7 @@ import json
 import math
 import re
 import typing
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -368,7 +368,9 @@ def _check_text(filename: str | Path | None, data: str | None) -> None:
     refuse_unsafe_yaml(text, "sweep", SweepError)
 
 
-def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -> Sweep:
+def load_sweep(
+    filename: str | Path | None = None, *, data: str | None = None, extra_set: Sequence[str] = ()
+) -> Sweep:
     """Loads and checks a sweep file (or YAML text).
 
     Scenario files are relative to the sweep file (to the working folder for ``data``), or the
@@ -379,6 +381,9 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
     Args:
         filename: The sweep file, or a bundled sweep's name; None with ``data``.
         data: The sweep as YAML text, in place of a file.
+        extra_set: ``FIELD=VALUE`` items applied after the file's ``set`` (``satfault sweep
+            --set``); they become part of the sweep's ``set``, so its sweep.yaml and digest
+            hold them.
 
     Returns:
         The sweep: its scenarios, axes, points and digest.
@@ -414,8 +419,10 @@ def load_sweep(filename: str | Path | None = None, *, data: str | None = None) -
         raise SweepError("scenarios: missing; expected a list of scenario files")
     if not cfg.axes:
         raise SweepError("axes: missing; expected at least one {field, values | linspace | ...}")
+    given = len(cfg.set)
+    cfg = dc.replace(cfg, set=[*cfg.set, *extra_set])
     try:
-        overrides = parse_set(cfg.set, lambda i: f"set[{i}]")
+        overrides = parse_set(cfg.set, lambda i: f"set[{i}]" if i < given else "--set")
     except BadInput as e:
         raise SweepError(str(e)) from None
     files, scenarios = [], []
