@@ -3,7 +3,8 @@
 The site is built once, with warnings as errors (a broken link, a missing reference or a page
 that does not parse fails), then looked at in headless Chromium: the rendered DOM of the index,
 the CLI reference and a notebook page, and a screenshot of each. The commands the README and
-the pages show are parsed by the command's own parser, and the cheap ones run.
+the pages show are parsed by the command's own parser here, and run, every one, by
+tests/test_docs_commands.py.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import dataclasses as dc
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -153,34 +153,6 @@ def test_every_command_shown_parses_and_writes_under_runs():
                 if option in words:
                     target = words[words.index(option) + 1]
                     assert target.startswith("runs/"), (path.name, words)
-
-
-# The README's and the pages' commands that run in seconds, run as shown (in a folder of
-# their own, after the README's main run); the long ones (figures, whole sweeps, benchmarks of
-# the paper runs) are parsed above and run shortened by tests/test_packaging.py.
-QUICK = ("list", "plot", "diagram", "animate", "compare", "--version")
-
-
-def test_the_quick_commands_shown_run_as_written(tmp_path):
-    from conftest import satfault
-
-    base = tmp_path / "base"
-    base.mkdir()
-    main = satfault("run", "fig3_proposed_sat_fault", "--out", "runs/fig3", "--set",
-                    "duration=0.5", "--quiet", cwd=base)  # fmt: skip
-    assert main.returncode == 0, main.stderr
-    # What the pages' earlier commands leave (`figures --save-runs runs/paper`), from that run.
-    shutil.copytree(base / "runs/fig3", base / "runs/paper/fig3_proposed_sat_fault")
-    ran = 0
-    for path in [README, *PAGES]:
-        for words in satfault_commands(path):
-            if words and words[0] in QUICK and "runs/fig3_again" not in words:
-                here = tmp_path / f"command{ran}"  # each in a folder of its own
-                shutil.copytree(base, here)
-                result = satfault(*words, cwd=here)
-                assert result.returncode == 0, (path.name, words, result.stderr)
-                ran += 1
-    assert ran >= 3
 
 
 def test_the_python_quickstart_runs(tmp_path):
