@@ -17,7 +17,6 @@ from satfault_drake.cli.common import (
     paper_scenarios_dir,
     read_run,
     refuse_existing,
-    set_option,
     subparser,
     warn_if_stopped,
     write_outputs,
@@ -136,9 +135,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--from it runs the three 30 s scenarios first (law (6) takes about 70 s on an idle "
         "2-core machine, the others a few seconds).",
         "examples:\n"
-        "  satfault figures --out figures --save-runs runs/paper\n"
-        "  satfault figures --from runs/paper --out figures --force\n"
-        "  satfault figures --out runs/short --set duration=5",
+        "  satfault figures --out figures --save-runs runs/paper --set duration=0.5\n"
+        "  satfault figures --from runs/paper --out figures --force",
     )
     figures.add_argument(
         "--out",
@@ -164,18 +162,25 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--force", action="store_true", help="replace existing figures (and --save-runs folders)"
     )
     figures.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a field of every scenario it runs (repeatable), e.g. --set duration=2 "
+        "for a quick look",
+    )
+    figures.add_argument(
         "--touch",
         action="store_true",
         help="make the simulated Figs. 6 and 7 of the experiment instead (fig6.png, fig7.png "
         "from diagrams/touch_law2_saturation.yaml and diagrams/touch_proposed_sat_fault.yaml)",
     )
-    set_option(figures, "every scenario it runs (not with --from)")
     figures.set_defaults(func=cmd_figures)
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
-    if args.set and args.from_dir is not None:
-        raise CliError("--set: not allowed with --from; the runs are read, not run")
+    if args.from_dir is not None and args.set:
+        raise CliError("--set: not allowed with --from; it changes the runs --from reads")
     if getattr(args, "touch", False):
         return _touch_figures(args)
     out = _figures_folder(args.out)
@@ -200,9 +205,10 @@ def cmd_figures(args: argparse.Namespace) -> int:
         from satfault_drake.simulate import run_simulation, write_run
 
         folder = paper_scenarios_dir(FIGURE_RUNS.values())
-        over = parse_set(args.set)
+        overrides = parse_set(args.set)
         scenarios = {
-            k: load_scenario(folder / f"{n}.yaml", overrides=over) for k, n in FIGURE_RUNS.items()
+            k: load_scenario(folder / f"{n}.yaml", overrides=overrides)
+            for k, n in FIGURE_RUNS.items()
         }
         save = Path(args.save_runs) if args.save_runs else None
         saves = {}
