@@ -48,8 +48,9 @@ GOLDEN = ROOT / "tests" / "golden"
 # The simulated time of each shortened run [s]: the first samples of every scenario, the
 # controller's start-up included.
 SHORT = 0.1
-# An excitation run a page identifies: the shortest whose log the identification accepts
-# (at 1 s the Touch's excitation condition is 5.5e2 of the allowed 1e3, at 0.3 s 2.2e3).
+# An excitation run a page identifies: long enough that the identification accepts its log
+# with a margin (its excitation condition well under --max-condition); a fraction of a second
+# does not excite every parameter, and is refused.
 IDENTIFY_DURATION = 2.0
 SIMULATES = {"run", "figures", "sweep", "golden", "bench", "device", "control"}
 # The longest one command may take (startup, its runs, its output) [s].
@@ -87,7 +88,7 @@ class Bus:
 
     def __init__(self) -> None:
         worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-        port = 7860 + int(worker[2:] or 0)  # (tests/test_device.py uses 7760-7759+20n)
+        port = 7860 + int(worker[2:] or 0)  # (the channel names are this test's own too)
         tag = f"DOCS_{os.getpid()}"
         self.args = [
             "--lcm", f"udpm://239.255.76.67:{port}?ttl=0",
