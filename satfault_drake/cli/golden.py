@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 from satfault_drake import files
-from satfault_drake.cli.common import EXIT_OK, EXIT_STOPPED, CliError, subparser
-from satfault_drake.files import one_line
+from satfault_drake.cli.common import EXIT_OK, EXIT_STOPPED, CliError, set_option, subparser
+from satfault_drake.files import one_line, parse_set
 
 # The backends `satfault golden --backend` checks with (the names of the backends' table,
 # satfault_drake/systems/backends.py BACKENDS, in its order; written out here so the parser
@@ -30,7 +30,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "a deliberate act, never automatic.",
         "examples:\n  satfault golden ideal\n"
         "  satfault golden --update ideal\n"
-        "  satfault golden ideal --backend compiled",
+        "  satfault golden ideal --backend compiled\n"
+        "  satfault golden ideal --set duration=1",
     )
     gold.add_argument(
         "names",
@@ -58,6 +59,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         choices=GOLDEN_BACKENDS,
         help="check the runs on this backend instead of each scenario's own (a scenario that "
         "refuses it is listed, not run); the goldens themselves are made with their own",
+    )
+    set_option(
+        gold,
+        "every scenario it runs: a shorter run is checked against its golden's first samples; "
+        "with --update the goldens written are of the changed runs",
     )
     gold.set_defaults(func=cmd_golden)
 
@@ -92,9 +98,10 @@ def cmd_golden(args: argparse.Namespace) -> int:
             "--backend: only for checking; --update makes the goldens with each scenario's own "
             "backend"
         )
+    overrides = parse_set(args.set)
     if args.update:
         try:
-            golden.update_goldens(names, diagrams, golden_dir)
+            golden.update_goldens(names, diagrams, golden_dir, overrides=overrides)
         except golden.GoldenRunStoppedError as e:
             print(f"satfault: golden {e}; its golden is not written", file=sys.stderr)
             return EXIT_STOPPED
@@ -107,7 +114,7 @@ def cmd_golden(args: argparse.Namespace) -> int:
                 f"{name}: no golden {golden.golden_path(name, golden_dir)}; "
                 "make it with satfault golden --update"
             )
-        over = {"backend": args.backend} if args.backend else {}
+        over = {**overrides, **({"backend": args.backend} if args.backend else {})}
         scenario = load_scenario(diagrams / f"{name}.yaml", overrides=over)
         try:
             built = build_diagram(scenario)
@@ -121,7 +128,11 @@ def cmd_golden(args: argparse.Namespace) -> int:
             stop = golden.GoldenRunStoppedError(name, result.summary)
             print(f"satfault: golden {stop}; not checked", file=sys.stderr)
             return EXIT_STOPPED
-        passed, report = golden.check_golden(name, result.log, golden.load_golden(name, golden_dir))
+        reference = golden.load_golden(name, golden_dir)
+        if overrides:  # a shorter run: the golden's samples over its time
+            kept = len(golden.downsample(result.log)["t"])
+            reference = {k: v[:kept] for k, v in reference.items()}
+        passed, report = golden.check_golden(name, result.log, reference)
         on = f" (backend {args.backend})" if args.backend else ""
         print(f"{name}: {'matches its golden' if passed else 'DIFFERS from its golden'}{on}")
         if not passed:

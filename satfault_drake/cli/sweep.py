@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from satfault_drake.cli.common import EXIT_OK, default_out_dir, subparser
+from satfault_drake.cli.common import EXIT_OK, default_out_dir, set_option, subparser
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -59,13 +59,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument(
         "--quiet", action="store_true", help="no progress bar, no result line, no class table"
     )
+    set_option(
+        sweep,
+        "every run, after the sweep file's own set: (kept in DIR/sweep.yaml; a resume with "
+        "another --set is another sweep)",
+    )
     sweep.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from satfault_drake.sweep import load_sweep, run_sweep, summary_line
 
-    sweep = load_sweep(args.sweep_file, samples=args.samples)
+    sweep = load_sweep(args.sweep_file, samples=args.samples, extra_set=args.set)
     out = Path(args.out) if args.out else default_out_dir(sweep.config.name)
     show = not args.quiet and sys.stderr.isatty()
     result = run_sweep(

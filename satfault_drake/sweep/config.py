@@ -17,7 +17,7 @@ import json
 import math
 import re
 import typing
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -416,7 +416,11 @@ def _check_text(filename: str | Path | None, data: str | None) -> None:
 
 
 def load_sweep(
-    filename: str | Path | None = None, *, data: str | None = None, samples: int | None = None
+    filename: str | Path | None = None,
+    *,
+    data: str | None = None,
+    samples: int | None = None,
+    extra_set: Sequence[str] = (),
 ) -> Sweep:
     """Loads and checks a sweep file (or YAML text).
 
@@ -430,6 +434,9 @@ def load_sweep(
         data: The sweep as YAML text, in place of a file.
         samples: A random sweep's first ``samples`` points only (at most its own
             ``samples``): a smaller version of the study, whose points are the study's first.
+        extra_set: ``FIELD=VALUE`` items applied after the file's ``set`` (``satfault sweep
+            --set``); they become part of the sweep's ``set``, so its sweep.yaml and digest
+            hold them.
 
     Returns:
         The sweep: its scenarios, axes, points and digest.
@@ -473,8 +480,10 @@ def load_sweep(
         raise SweepError("scenarios: missing; expected a list of scenario files")
     if not cfg.axes:
         raise SweepError("axes: missing; expected at least one {field, values | linspace | ...}")
+    given = len(cfg.set)
+    cfg = dc.replace(cfg, set=[*cfg.set, *extra_set])
     try:
-        overrides = parse_set(cfg.set, lambda i: f"set[{i}]")
+        overrides = parse_set(cfg.set, lambda i: f"set[{i}]" if i < given else "--set")
     except BadInput as e:
         raise SweepError(str(e)) from None
     files, scenarios = [], []
