@@ -178,6 +178,11 @@ LAW6_RUN_TESTS = (
 # idles. Unlisted tests follow in collection order; xdist's loadgroup sends the groups (the
 # law-(6) run's, the wheel's) out before single tests.
 SLOW_FIRST = (
+    "test_docs_commands.py::test_every_command_of_the_readme_and_the_docs_runs_shortened",
+    "test_help_examples.py::test_the_examples_of_a_help_run[bench]",
+    "test_packaging.py::test_the_readme_commands_work_from_a_wheel_outside_the_checkout",
+    "test_help_examples.py::test_the_examples_of_a_help_run[golden]",
+    "test_help_examples.py::test_the_examples_of_a_help_run[sweep]",
     "test_two_hundred_diagrams_in_one_process_stay_within_the_stated_memory_bound[python]",
     "test_notebooks.py::test_04_touch_experiment",
     "test_golden.py::test_run_matches_its_golden[touch_proposed_hardware]",
@@ -195,7 +200,7 @@ SLOW_FIRST = (
     "test_chromium_draws_the_arm_and_it_moves",
     "test_a_looser_scipy_rung_is_less_accurate_than_drake",
     "test_swapping_the_regressor_keeps_the_closed_loop_with_theta_hat_mapped",
-    "test_notebooks.py::test_01_hand_built_loop_matches_the_builder",
+    "test_notebooks.py::test_01_composed_loop_runs_alike_on_every_backend",
     "test_law_2_chatters_on_a_quarter_of_the_touchs_masses",
     "test_notebooks.py::test_03_fault_mid_run",
     "test_golden.py::test_run_matches_its_golden[three_link_proposed_sat_fault]",

@@ -28,10 +28,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "a run differs, 3 when a run stops early (diverged, failed, interrupted: nothing is "
         "compared, no golden written). --update rewrites the goldens and prints what changed: "
         "a deliberate act, never automatic.",
-        "examples:\n  satfault golden ideal\n"
-        "  satfault golden --update ideal\n"
-        "  satfault golden ideal --backend compiled\n"
-        "  satfault golden ideal --set duration=1",
+        "examples:\n  satfault golden ideal --backend compiled\n"
+        "  satfault golden ideal --set duration=1\n"
+        "  satfault golden --update ideal",
     )
     gold.add_argument(
         "names",
