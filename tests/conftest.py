@@ -178,7 +178,9 @@ LAW6_RUN_TESTS = (
 # idles. Unlisted tests follow in collection order; xdist's loadgroup sends the groups (the
 # law-(6) run's, the wheel's) out before single tests.
 SLOW_FIRST = (
-    "test_docs_commands.py::test_every_command_of_the_readme_and_the_docs_runs_shortened",
+    "test_every_command_of_the_readme_and_the_docs_runs_shortened[performance.md]",
+    "test_every_command_of_the_readme_and_the_docs_runs_shortened[README.md]",
+    "test_every_command_of_the_readme_and_the_docs_runs_shortened[sweeps.md]",
     "test_help_examples.py::test_the_examples_of_a_help_run[bench]",
     "test_packaging.py::test_the_readme_commands_work_from_a_wheel_outside_the_checkout",
     "test_help_examples.py::test_the_examples_of_a_help_run[golden]",

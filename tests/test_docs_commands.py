@@ -14,9 +14,12 @@ the scenario files, for the commands that name `diagrams/...`, and of tests/gold
   names, and tests/test_device.py's status timeout for a loaded machine), each stopped by its
   PID past a time limit.
 
-A command (or device pair) shown word for word on an earlier page that reads nothing of its
-folder (the run of fig3, `figures`, the device pair, `bench --arms`) is not run twice: its outputs
-are copied, as it left them, for the page's later commands.
+- a sweep of random points (``mode: random``) gets ``--samples 2`` (its first two points: the
+  study's start), and a sweep that classifies its runs the shortest duration whose tail window
+  a class accepts (CLASSIFY_DURATION).
+
+Each page is a test of its own (the pages' commands are independent), so the pages run on
+every worker in parallel.
 
 Every command must exit 0 and write its ``--out`` (and ``--save-runs``) target. The checkout's
 scenario files and goldens are hashed before and after: nothing a command does writes to them.
@@ -52,6 +55,8 @@ SHORT = 0.1
 # with a margin (its excitation condition well under --max-condition); a fraction of a second
 # does not excite every parameter, and is refused.
 IDENTIFY_DURATION = 2.0
+# A classifying sweep's runs: a class needs 4 log samples in the tail window (its last third).
+CLASSIFY_DURATION = 0.2
 SIMULATES = {"run", "figures", "sweep", "golden", "bench", "device", "control"}
 # The longest one command may take (startup, its runs, its output) [s].
 LIMIT = 600.0
@@ -110,12 +115,24 @@ def shortened(words: list[str], later: list[list[str]], bus: Bus) -> list[str]:
             a == out or a.startswith(f"{out}/") for w in identified for a in w
         ):
             duration = IDENTIFY_DURATION
+        if command == "sweep" and _sweep_of(words).config.classify is not None:
+            duration = CLASSIFY_DURATION
         extra += ["--set", f"duration={duration:g}"]
+    if command == "sweep" and _sweep_of(words).config.mode == "random":
+        extra += ["--samples", "2"]
     if command == "bench" and "--realtime" not in words:  # (--realtime: one run per row)
         extra += ["--repeats", "1"]
     if command in ("device", "control"):
         extra = [*bus.args, *extra]
     return [*words, *extra]
+
+
+def _sweep_of(words: list[str]):  # noqa: ANN202
+    """The sweep a `satfault sweep` command names (its file, or a bundled sweep's name)."""
+    from satfault_drake.sweep import load_sweep
+
+    name = words[1]
+    return load_sweep(DIAGRAMS / name if (DIAGRAMS / name).is_file() else name)
 
 
 def start(words: list[str], cwd: Path) -> subprocess.Popen:
@@ -163,14 +180,6 @@ def page_steps(path: Path) -> list[list[list[str]]]:
     return steps[:-1]
 
 
-def reads_its_folder(words: list[str]) -> bool:
-    """Whether a command reads what earlier commands wrote (a run folder, a scenario file made
-    by init, a copied file, the goldens)."""
-    outputs = {k + 1 for k, w in enumerate(words) if w in ("--out", "--save-runs")}
-    named = [w for k, w in enumerate(words) if k not in outputs and not w.startswith("-")]
-    return words[0] == "golden" or any("/" in w or w.endswith((".yaml", ".npz")) for w in named)
-
-
 def run_step(step: list[list[str]], here: Path) -> None:
     """Starts the step's commands together (the last in the foreground) and waits for each,
     the foreground one first; every one left running is killed by its PID."""
@@ -185,60 +194,41 @@ def run_step(step: list[list[str]], here: Path) -> None:
                 process.communicate(timeout=10)
 
 
-def copy_outputs(step: list[list[str]], source: Path, target: Path) -> None:
-    """Copies the step's --out and --save-runs targets from folder ``source`` to ``target``."""
-    for words in step:
-        for k, w in enumerate(words[:-1]):
-            if w in ("--out", "--save-runs"):
-                there, here = source / words[k + 1], target / words[k + 1]
-                here.parent.mkdir(parents=True, exist_ok=True)
-                (shutil.copytree if there.is_dir() else shutil.copy)(there, here)
+SHOWN = [path for path in PAGES if page_commands(path)]
 
 
-def test_every_command_of_the_readme_and_the_docs_runs_shortened(tmp_path):
+def test_the_pages_show_every_long_running_command():
+    shown = {words[0] for path in SHOWN for words, _ in page_commands(path)}
+    assert {"run", "figures", "sweep", "identify", "init", "bench", "golden", "device"} <= shown
+
+
+@pytest.mark.parametrize("path", SHOWN, ids=[p.name for p in SHOWN])
+def test_every_command_of_the_readme_and_the_docs_runs_shortened(path, tmp_path):
     bus = Bus()
     guarded = {GOLDEN: tree_digest(GOLDEN), DIAGRAMS: tree_digest(DIAGRAMS)}
     costs: list[tuple[str, float, float]] = []
-    # The steps run: the page they ran on, a copy of their outputs as they left them.
-    done: dict[tuple[tuple[str, ...], ...], tuple[str, Path]] = {}
-    ran = set()
-    for path in PAGES:
-        steps = page_steps(path)
-        if not steps:
-            continue
-        here = tmp_path / path.stem
-        (here / "diagrams").mkdir(parents=True)
-        for scenario in DIAGRAMS.glob("*.yaml"):
-            shutil.copy(scenario, here / "diagrams")
-        shutil.copytree(GOLDEN, here / "tests" / "golden")
-        goldens = tree_digest(here / "tests" / "golden")
-        later = [w for step in steps for w in step]
-        for step in steps:
-            later = later[len(step) :]
-            full = [shortened(words, later, bus) for words in step]
-            label = f"{path.name}: " + " & ".join(shlex.join(w) for w in step)
-            key = tuple(map(tuple, step))
-            before = set((here / "runs").rglob("*"))
-            if key in done and not any(map(reads_its_folder, step)):
-                # Shown word for word on an earlier page, reading nothing of its folder: it
-                # ran there; its outputs, as it left them, are copied here.
-                copy_outputs(full, done[key][1], here)
-                costs.append((f"{label} (ran on {done[key][0]})", 0.0, 0.0))
-                continue
-            cpu, wall = cpu_seconds(), time.monotonic()
-            run_step(full, here)
-            costs.append((label, cpu_seconds() - cpu, time.monotonic() - wall))
-            for words in full:
-                assert_outputs(words, here, before)
-                ran.add(words[0])
-            if key not in done:
-                done[key] = (path.name, tmp_path / "outputs" / str(len(done)))
-                copy_outputs(full, here, done[key][1])
-        if any(w[:2] == ["golden", "--update"] for step in steps for w in step):
-            assert tree_digest(here / "tests" / "golden") != goldens  # the copy was updated
+    steps = page_steps(path)
+    here = tmp_path / path.stem
+    (here / "diagrams").mkdir(parents=True)
+    for scenario in DIAGRAMS.glob("*.yaml"):
+        shutil.copy(scenario, here / "diagrams")
+    shutil.copytree(GOLDEN, here / "tests" / "golden")
+    goldens = tree_digest(here / "tests" / "golden")
+    later = [w for step in steps for w in step]
+    for step in steps:
+        later = later[len(step) :]
+        full = [shortened(words, later, bus) for words in step]
+        label = f"{path.name}: " + " & ".join(shlex.join(w) for w in step)
+        before = set((here / "runs").rglob("*"))
+        cpu, wall = cpu_seconds(), time.monotonic()
+        run_step(full, here)
+        costs.append((label, cpu_seconds() - cpu, time.monotonic() - wall))
+        for words in full:
+            assert_outputs(words, here, before)
+    if any(w[:2] == ["golden", "--update"] for step in steps for w in step):
+        assert tree_digest(here / "tests" / "golden") != goldens  # the copy was updated
     for folder, digest in guarded.items():
         assert tree_digest(folder) == digest, f"{folder} changed"
-    assert {"run", "figures", "sweep", "identify", "init", "bench", "golden", "device"} <= ran
     width = max(len(c[0]) for c in costs)
     print(f"\n{'command':{width}}  cpu [s]  wall [s]")
     for label, cpu, wall in costs:
