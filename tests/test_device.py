@@ -697,3 +697,44 @@ def test_the_docs_render_a_realtime_bench_report(tmp_path):
     cells = "0.995, 0.991 | 180 / 263 | 61 / 97 | 88 | 301 / 733 | 263 | 3, 0 | 0.93 | 0.4"
     assert f"| compiled | {cells} |" in text
     assert "| symbolic | not finished within 420 s |" in text
+    # No row recorded histograms: no figure.
+    assert not (tmp_path / "_generated" / "bench_realtime_timing.png").exists()
+
+
+def test_the_timing_histograms_count_every_status_and_the_docs_draw_them(tmp_path):
+    """The real-time row's histograms (device/bench.py) hold every finite per-status time of
+    the controller's timing.npz in bins of 10 µs-100 ms (one outside counted at the edge),
+    and the performance page's figure is drawn from them."""
+    import importlib.util
+    import types
+
+    import matplotlib.image
+
+    from satfault_drake.device import bench as realtime
+
+    arrival = np.cumsum(np.full(50, 1e-3))
+    latency = np.linspace(50e-6, 900e-6, 50)
+    latency[3] = np.nan  # a status with no command: not counted
+    latency[4] = 2.0  # past the last edge: counted in the last bin
+    compute = np.full(50, 120e-6)
+    counts = realtime.timing_histograms(
+        {"arrival": arrival, "latency": latency, "compute": compute}
+    )
+    edges = realtime.HISTOGRAM_EDGES_US
+    assert sum(counts["latency"]) == 49 and counts["latency"][-1] >= 1
+    assert sum(counts["compute"]) == 50 and sum(counts["loop_period"]) == 49
+    k = int(np.searchsorted(edges, 120.0, side="right")) - 1
+    assert counts["compute"][k] == 50  # all in the bin holding 120 µs
+    path = Path(__file__).resolve().parents[1] / "docs" / "_ext" / "bench_doc.py"
+    spec = importlib.util.spec_from_file_location("bench_doc", path)
+    assert spec is not None and spec.loader is not None
+    bench_doc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench_doc)
+    row = {"backend": "compiled", "status": "completed", "histograms": counts,
+           "histogram_edges_us": list(edges)}  # fmt: skip
+    (tmp_path / "bench").mkdir()
+    report = {"realtime": [row], "machine": {}, "command": "satfault bench --realtime"}
+    (tmp_path / "bench" / "realtime.json").write_text(json.dumps(report))
+    bench_doc._generate(types.SimpleNamespace(srcdir=str(tmp_path)))
+    pixels = matplotlib.image.imread(tmp_path / "_generated" / "bench_realtime_timing.png")
+    assert pixels.shape[1] > 1000 and pixels[..., :3].std() > 0.05  # three drawn panels

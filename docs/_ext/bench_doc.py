@@ -45,6 +45,48 @@ def render(report: dict[str, Any]) -> str:
     return "\n".join(head) + table + "\n"
 
 
+def draw_timing(rows: list[dict[str, Any]], path: Path) -> bool:
+    """The real-time rows' timing histograms (latency, compute, loop period), one panel each,
+    a line per backend, drawn to ``path``; False when no row recorded them.
+
+    Args:
+        rows: A ``--realtime`` report's rows.
+        path: The PNG to write.
+
+    Returns:
+        Whether a figure was written.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    drawn = [r for r in rows if r.get("histograms")]
+    if not drawn:
+        return False
+    fig = Figure(figsize=(12, 3.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    titles = {
+        "latency": "latency: status sent to command sent",
+        "compute": "controller compute per status",
+        "loop_period": "controller loop period",
+    }
+    for k, name in enumerate(realtime.HISTOGRAMS):
+        ax = fig.add_subplot(1, len(realtime.HISTOGRAMS), k + 1)
+        for row in drawn:
+            edges = row["histogram_edges_us"]
+            ax.stairs(row["histograms"][name], edges, label=row["backend"])
+        if name == "latency":
+            ax.axvline(realtime.REALTIME_TARGETS["latency_p99_us"], color="k", ls=":", lw=1)
+        if name == "compute":
+            ax.axvline(realtime.REALTIME_TARGETS["compute_p99_us"], color="k", ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("µs")
+        ax.set_title(titles[name], fontsize=10)
+    ax.legend(fontsize=8)
+    fig.savefig(path, dpi=110)
+    return True
+
+
 def _generate(app: Any) -> None:
     docs = Path(app.srcdir)
     out = docs / "_generated"
@@ -54,6 +96,8 @@ def _generate(app: Any) -> None:
         if not any(kind in report for kind in KINDS):
             continue  # not a bench report (suite.json: the test suite's time)
         (out / f"bench_{path.stem}.md").write_text(render(report))
+        if "realtime" in report:
+            draw_timing(report["realtime"], out / f"bench_{path.stem}_timing.png")
 
 
 def setup(app: Any) -> dict[str, Any]:

@@ -29,6 +29,35 @@ REALTIME_DURATION = 30.0
 # The targets: periods on time (within 0.5 ms), latency p99 [µs], compute p99 [µs]
 # (compiled backend), tracking ratio to the offline run.
 REALTIME_TARGETS = {"on_time": 0.99, "latency_p99_us": 1000.0, "compute_p99_us": 300.0}
+# The timing histograms' bins [µs]: log-spaced from 10 µs to 100 ms (a value outside is
+# counted in the first or last bin), the same for every row so that rows compare.
+HISTOGRAM_EDGES_US = np.geomspace(10.0, 1e5, 81)
+# The controller's per-status arrays the histograms are of (timing.npz, seconds).
+HISTOGRAMS = ("latency", "compute", "loop_period")
+
+
+def timing_histograms(timing: dict[str, np.ndarray]) -> dict[str, list[int]]:
+    """The counts of the controller's per-status times in :data:`HISTOGRAM_EDGES_US`' bins.
+
+    Args:
+        timing: The control run's ``timing.npz`` arrays (``latency``, ``compute`` and
+            ``arrival``, in seconds).
+
+    Returns:
+        Per name of :data:`HISTOGRAMS`, the counts (a list of ints, one per bin); the loop
+        period is the difference of consecutive arrivals.
+    """
+    values = {
+        "latency": np.asarray(timing["latency"], dtype=float),
+        "compute": np.asarray(timing["compute"], dtype=float),
+        "loop_period": np.diff(np.asarray(timing["arrival"], dtype=float)),
+    }
+    edges = HISTOGRAM_EDGES_US
+    out = {}
+    for name in HISTOGRAMS:
+        us = np.clip(values[name][np.isfinite(values[name])] * 1e6, edges[0], edges[-1])
+        out[name] = [int(c) for c in np.histogram(us, bins=edges)[0]]
+    return out
 
 
 def _two_processes(
@@ -103,6 +132,10 @@ def realtime_rows(
             port = random.randint(7900, 7999)
             limit = 10 * duration + 120
             both = _two_processes(folder, backend, duration, port, limit)
+            histograms = None
+            if both is not None:
+                with np.load(folder / "control" / "timing.npz") as timing:
+                    histograms = timing_histograms(dict(timing))
         if both is None:
             rows.append({"scenario": REALTIME_SCENARIO, "backend": backend, "duration": duration,
                          "status": f"not finished within {limit:g} s"})  # fmt: skip
@@ -134,6 +167,8 @@ def realtime_rows(
             "offline_mean_e_tail_no_delay": offline_no_delay,
             "tracking_ratio": tracking / offline if tracking is not None else None,
             "machine_load": {"device": dev["machine_load"], "controller": ctl["machine_load"]},
+            "histograms": histograms,
+            "histogram_edges_us": [float(x) for x in HISTOGRAM_EDGES_US],
         }
         row["meets"] = bool(
             (row["device_on_time"] or 0) >= REALTIME_TARGETS["on_time"]
