@@ -691,14 +691,17 @@ def test_the_docs_render_a_realtime_bench_report(tmp_path):
     (tmp_path / "bench").mkdir()
     (tmp_path / "bench" / "realtime.json").write_text(json.dumps(report))
     bench_doc._generate(types.SimpleNamespace(srcdir=str(tmp_path)))
-    text = (tmp_path / "_generated" / "bench_realtime.md").read_text()
+    page, figure = bench_doc.generated(
+        tmp_path / "_generated", tmp_path / "bench" / "realtime.json"
+    )
+    text = page.read_text()
     assert "satfault bench --realtime --out docs/bench/realtime.json" in text
     assert "load average 0.42, 0.30, 0.20" in text
     cells = "0.995, 0.991 | 180 / 263 | 61 / 97 | 88 | 301 / 733 | 263 | 3, 0 | 0.93 | 0.4"
     assert f"| compiled | {cells} |" in text
     assert "| symbolic | not finished within 420 s |" in text
     # No row recorded histograms: no figure.
-    assert not (tmp_path / "_generated" / "bench_realtime_timing.png").exists()
+    assert not figure.exists()
 
 
 def test_the_timing_histograms_count_every_status_and_the_docs_draw_them(tmp_path):
@@ -736,5 +739,6 @@ def test_the_timing_histograms_count_every_status_and_the_docs_draw_them(tmp_pat
     report = {"realtime": [row], "machine": {}, "command": "satfault bench --realtime"}
     (tmp_path / "bench" / "realtime.json").write_text(json.dumps(report))
     bench_doc._generate(types.SimpleNamespace(srcdir=str(tmp_path)))
-    pixels = matplotlib.image.imread(tmp_path / "_generated" / "bench_realtime_timing.png")
+    _, figure = bench_doc.generated(tmp_path / "_generated", tmp_path / "bench" / "realtime.json")
+    pixels = matplotlib.image.imread(figure)
     assert pixels.shape[1] > 1000 and pixels[..., :3].std() > 0.05  # three drawn panels

@@ -87,6 +87,19 @@ def draw_timing(rows: list[dict[str, Any]], path: Path) -> bool:
     return True
 
 
+def generated(out: Path, report: Path) -> tuple[Path, Path]:
+    """Where a report's page part and its timing figure are written at build time.
+
+    Args:
+        out: The generated files' folder (``docs/_generated``).
+        report: The report, ``docs/bench/NAME.json``.
+
+    Returns:
+        ``out/bench_NAME.md`` and ``out/bench_NAME_timing.png``.
+    """
+    return out / f"bench_{report.stem}.md", out / f"bench_{report.stem}_timing.png"
+
+
 def _generate(app: Any) -> None:
     docs = Path(app.srcdir)
     out = docs / "_generated"
@@ -95,9 +108,10 @@ def _generate(app: Any) -> None:
         report = json.loads(path.read_text())
         if not any(kind in report for kind in KINDS):
             continue  # not a bench report (suite.json: the test suite's time)
-        (out / f"bench_{path.stem}.md").write_text(render(report))
+        page, figure = generated(out, path)
+        page.write_text(render(report))
         if "realtime" in report:
-            draw_timing(report["realtime"], out / f"bench_{path.stem}_timing.png")
+            draw_timing(report["realtime"], figure)
 
 
 def setup(app: Any) -> dict[str, Any]:
